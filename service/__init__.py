@@ -1,0 +1,1 @@
+"""Runtime of the hanging-garment classification service (no torch, no model_export)."""

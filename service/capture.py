@@ -1,0 +1,132 @@
+"""The capture: depth frames, intrinsics and poses of one wrist turn, validated."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.errors import InvalidCapture
+
+RIGIDITY_TOL = 1e-4
+MAX_FRAMES = 360
+MAX_PIXELS = 1280 * 1024
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the depth camera, pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def matrix(self) -> np.ndarray:
+        """(3, 3) float64 camera matrix K."""
+        return np.array(
+            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
+        )
+
+
+@dataclass(frozen=True)
+class Capture:
+    """One wrist turn in front of a depth camera.
+
+    Attributes
+    ----------
+    depth_m : (N, H, W) float32, metres; 0 or NaN marks an invalid pixel.
+    intrinsics : Intrinsics, with width == W and height == H.
+    T_world_camera : (N, 4, 4) float64, maps optical camera-frame points to the world frame.
+    T_world_gripper : (N, 4, 4) float64, maps gripper-frame points to the world frame (z up).
+    """
+
+    depth_m: np.ndarray
+    intrinsics: Intrinsics
+    T_world_camera: np.ndarray
+    T_world_gripper: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.depth_m.shape[0])
+
+
+def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
+    """Convert uint16 millimetres (REP 118 16UC1) to float32 metres, 0 staying invalid."""
+    return depth_mm.astype(np.float32) * np.float32(0.001)
+
+
+def check_rigid(T: np.ndarray, name: str) -> np.ndarray:
+    """Return T as (N, 4, 4) float64 after checking every matrix is a finite rigid transform."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise InvalidCapture(f"{name} must be 4x4 matrices, got shape {tuple(T.shape)}.")
+    if not np.all(np.isfinite(T)):
+        raise InvalidCapture(f"{name} contains NaN or infinite values.")
+    R = T[:, :3, :3]
+    eye = np.einsum("nij,nkj->nik", R, R)
+    orth_err = np.abs(eye - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    bottom = np.abs(T[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+    bad = np.flatnonzero((orth_err > RIGIDITY_TOL) | (np.abs(det - 1.0) > RIGIDITY_TOL) | (bottom > 0))
+    if bad.size:
+        raise InvalidCapture(
+            f"{name}[{int(bad[0])}] is not a rigid transform (rotation must be orthonormal with "
+            "determinant 1 and the last row must be 0 0 0 1)."
+        )
+    return T
+
+
+def validate_capture(
+    depth_m: np.ndarray,
+    intrinsics: Intrinsics,
+    T_world_camera: np.ndarray,
+    T_world_gripper: np.ndarray,
+) -> Capture:
+    """Check shapes, counts, units and rigidity, and return a Capture.
+
+    Parameters
+    ----------
+    depth_m : (N, H, W) float32, metres.
+    intrinsics : Intrinsics matching H and W.
+    T_world_camera : (4, 4) for a fixed camera, or (N, 4, 4).
+    T_world_gripper : (N, 4, 4).
+    """
+    depth_m = np.asarray(depth_m)
+    if depth_m.ndim != 3:
+        raise InvalidCapture(f"depth must be a [N, H, W] stack, got {depth_m.ndim} dimensions.")
+    n, h, w = depth_m.shape
+    if n < 1:
+        raise InvalidCapture("depth holds no frame.")
+    if n > MAX_FRAMES:
+        raise InvalidCapture(f"depth holds {n} frames; at most {MAX_FRAMES} are accepted.")
+    if h * w > MAX_PIXELS or h < 2 or w < 2:
+        raise InvalidCapture(f"depth frames of {w}x{h} pixels are outside the accepted sizes.")
+    if depth_m.dtype != np.float32:
+        raise InvalidCapture(f"depth in metres must be float32, got {depth_m.dtype}.")
+    if (intrinsics.width, intrinsics.height) != (w, h):
+        raise InvalidCapture(
+            f"intrinsics say {intrinsics.width}x{intrinsics.height} but the frames are {w}x{h}."
+        )
+    if not (intrinsics.fx > 0 and intrinsics.fy > 0):
+        raise InvalidCapture("intrinsics fx and fy must be positive.")
+    if not all(np.isfinite([intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy])):
+        raise InvalidCapture("intrinsics must be finite numbers.")
+    T_c = np.asarray(T_world_camera, dtype=np.float64)
+    if T_c.shape == (4, 4):
+        T_c = np.broadcast_to(T_c, (n, 4, 4)).copy()
+    T_c = check_rigid(T_c, "T_world_camera")
+    T_g = check_rigid(T_world_gripper, "T_world_gripper")
+    if T_c.shape[0] != n:
+        raise InvalidCapture(f"T_world_camera holds {T_c.shape[0]} poses for {n} depth frames.")
+    if T_g.shape[0] != n:
+        raise InvalidCapture(f"T_world_gripper holds {T_g.shape[0]} poses for {n} depth frames.")
+    depth_m = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, np.float32(0.0))
+    return Capture(
+        depth_m=depth_m.astype(np.float32, copy=False),
+        intrinsics=intrinsics,
+        T_world_camera=T_c,
+        T_world_gripper=T_g,
+    )

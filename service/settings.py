@@ -1,0 +1,23 @@
+"""Service settings, read from the environment (prefix GARMENT_) when create_app() runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_BUNDLE = Path(__file__).resolve().parent.parent / "bundles" / "default"
+
+
+class Settings(BaseSettings):
+    """Host, port, bundle and limits of one service process."""
+
+    model_config = SettingsConfigDict(env_prefix="GARMENT_", frozen=True)
+
+    host: str = "127.0.0.1"
+    port: int = 8000
+    bundle_dir: Path = DEFAULT_BUNDLE
+    max_body_bytes: int = 256 * 1024 * 1024
+    max_concurrent_requests: int = 2
+    onnx_threads: int = 2
+    log_level: str = "info"
