@@ -20,7 +20,10 @@ GARMENT_CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
 def git_commit() -> str:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
             cwd=Path(__file__).parent,
         )
         return out.stdout.strip()

@@ -109,8 +109,14 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
     def save(rng: np.random.Generator) -> None:
         tmp = ckpt_path.with_suffix(".tmp")
         torch.save(
-            {"model": net.state_dict(), "optimizer": opt.state_dict(), "state": state,
-             "rng": rng.bit_generator.state, "config": asdict(cfg), "class_names": class_names},
+            {
+                "model": net.state_dict(),
+                "optimizer": opt.state_dict(),
+                "state": state,
+                "rng": rng.bit_generator.state,
+                "config": asdict(cfg),
+                "class_names": class_names,
+            },
             tmp,
         )
         tmp.replace(ckpt_path)
@@ -128,8 +134,13 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
             rng_state = None
         n_batches = len(order) // cfg.batch_size
         net.train()
-        bar = tqdm(range(state["batch"], n_batches), desc=f"epoch {state['epoch'] + 1}",
-                   initial=state["batch"], total=n_batches, mininterval=5)
+        bar = tqdm(
+            range(state["batch"], n_batches),
+            desc=f"epoch {state['epoch'] + 1}",
+            initial=state["batch"],
+            total=n_batches,
+            mininterval=5,
+        )
         losses = []
         for b in bar:
             idx = order[b * cfg.batch_size : (b + 1) * cfg.batch_size]
@@ -152,19 +163,32 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
             save(rng)
             break
         val_acc, per_class = evaluate(net, va_x, va_y, n_classes, cfg)
-        state["history"].append({
-            "epoch": state["epoch"] + 1, "train_loss": float(np.mean(losses)) if losses else None,
-            "val_accuracy": val_acc, "per_class": per_class,
-            "samples_seen": state["samples_seen"], "seconds": state["seconds"],
-        })
+        state["history"].append(
+            {
+                "epoch": state["epoch"] + 1,
+                "train_loss": float(np.mean(losses)) if losses else None,
+                "val_accuracy": val_acc,
+                "per_class": per_class,
+                "samples_seen": state["samples_seen"],
+                "seconds": state["seconds"],
+            }
+        )
         print(f"epoch {state['epoch'] + 1}: val accuracy {val_acc:.3f}")
         state["epoch"] += 1
         state["batch"] = 0
         save(rng)
-        torch.save({"encoder": net.encoder.state_dict(), "class_names": class_names,
-                    "state": state, "config": asdict(cfg)}, out / "encoder.pt")
-    (out / "history.json").write_text(json.dumps(
-        {"class_names": class_names, "state": state, "config": asdict(cfg)}, indent=1))
+        torch.save(
+            {
+                "encoder": net.encoder.state_dict(),
+                "class_names": class_names,
+                "state": state,
+                "config": asdict(cfg),
+            },
+            out / "encoder.pt",
+        )
+    (out / "history.json").write_text(
+        json.dumps({"class_names": class_names, "state": state, "config": asdict(cfg)}, indent=1)
+    )
     return state
 
 
@@ -177,8 +201,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    cfg = TrainConfig(epochs=args.epochs, max_minutes=args.max_minutes, threads=args.threads,
-                      seed=args.seed)
+    cfg = TrainConfig(
+        epochs=args.epochs, max_minutes=args.max_minutes, threads=args.threads, seed=args.seed
+    )
     train(args.corpus, args.out, cfg)
 
 

@@ -29,7 +29,10 @@ log = logging.getLogger("service")
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorResponse, "description": "Body over the size cap."},
-    415: {"model": ErrorResponse, "description": "Not multipart, or a depth part of no known format."},
+    415: {
+        "model": ErrorResponse,
+        "description": "Not multipart, or a depth part of no known format.",
+    },
     422: {"model": ErrorResponse, "description": "Invalid content."},
     503: {"model": ErrorResponse, "description": "Not ready, or overloaded."},
 }

@@ -65,7 +65,8 @@ def verify_files(folder: Path, manifest: dict[str, Any]) -> None:
         actual = sha256_file(path)
         if actual != expected:
             raise BundleError(
-                f"{name} fails its sha256 check: the manifest says {expected}, the file is {actual}."
+                f"{name} fails its sha256 check: the manifest says {expected}, "
+                f"the file hashes to {actual}."
             )
 
 
@@ -85,7 +86,9 @@ def load_bundle(folder: Path, threads: int = 2) -> Bundle:
     try:
         preprocessing = Preprocessing.from_dict(prep_raw)
     except (TypeError, ValueError) as exc:
-        raise BundleError(f"the bundle's preprocessing does not match this pipeline: {exc}") from exc
+        raise BundleError(
+            f"the bundle's preprocessing does not match this pipeline: {exc}"
+        ) from exc
     classes = manifest.get("classes")
     if not isinstance(classes, list) or not all(isinstance(c, str) for c in classes):
         raise BundleError(f"{MANIFEST} must name its classes as a list of strings.")

@@ -70,7 +70,9 @@ def check_rigid(T: np.ndarray, name: str) -> np.ndarray:
     orth_err = np.abs(eye - np.eye(3)).max(axis=(1, 2))
     det = np.linalg.det(R)
     bottom = np.abs(T[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
-    bad = np.flatnonzero((orth_err > RIGIDITY_TOL) | (np.abs(det - 1.0) > RIGIDITY_TOL) | (bottom > 0))
+    bad = np.flatnonzero(
+        (orth_err > RIGIDITY_TOL) | (np.abs(det - 1.0) > RIGIDITY_TOL) | (bottom > 0)
+    )
     if bad.size:
         raise InvalidCapture(
             f"{name}[{int(bad[0])}] is not a rigid transform (rotation must be orthonormal with "

@@ -7,9 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import open3d as o3d
+import open3d.core as o3c
 
 from service.errors import EmptyPointCloud
 from service.segment import Crop
+
+BLOCK_RESOLUTION = 8
 
 
 @dataclass(frozen=True)
@@ -19,6 +22,8 @@ class FusionConfig:
     voxel_size_m: float = 2.0 / 256
     sdf_trunc_m: float = 3 * 2.0 / 256
     depth_max_m: float = 6.0
+    weight_threshold: float = 1.0
+    block_count: int = 8192
 
 
 def gravity_frame_poses(T_world_camera: np.ndarray, T_world_gripper: np.ndarray) -> np.ndarray:
@@ -46,6 +51,10 @@ def fuse_crops(
 ) -> np.ndarray:
     """Integrate the crops into a TSDF and extract its zero-crossing surface points.
 
+    The surface points are the vertices of the TSDF's marching-cubes mesh: the interpolated
+    zero crossings between voxels of opposite sign (open3d 0.20's point extraction returns
+    nothing on CPU, its mesh extraction computes the same crossings).
+
     Parameters
     ----------
     crops : N segmented crops (None for frames without a valid pixel in the region).
@@ -56,32 +65,53 @@ def fuse_crops(
     -------
     (M, 3) float32, metres, gravity-aligned gripper frame.
     """
-    volume = o3d.pipelines.integration.ScalableTSDFVolume(
-        voxel_length=config.voxel_size_m,
-        sdf_trunc=config.sdf_trunc_m,
-        color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor,
+    device = o3c.Device("CPU:0")
+    grid = o3d.t.geometry.VoxelBlockGrid(
+        attr_names=("tsdf", "weight"),
+        attr_dtypes=(o3c.float32, o3c.float32),
+        attr_channels=(1, 1),
+        voxel_size=config.voxel_size_m,
+        block_resolution=BLOCK_RESOLUTION,
+        block_count=config.block_count,
+        device=device,
     )
+    trunc_multiplier = config.sdf_trunc_m / config.voxel_size_m
     n_integrated = 0
     for crop, T in zip(crops, T_G_camera, strict=True):
         if crop is None:
             continue
-        intr = crop.intrinsics
-        h, w = crop.depth_m.shape
-        depth = o3d.geometry.Image(np.ascontiguousarray(crop.depth_m, dtype=np.float32))
-        color = o3d.geometry.Image(np.zeros((h, w, 3), dtype=np.uint8))
-        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            color,
-            depth,
+        depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(crop.depth_m, np.float32)))
+        K = o3c.Tensor(crop.intrinsics.matrix(), o3c.float64)
+        extrinsic = o3c.Tensor(np.linalg.inv(T), o3c.float64)
+        try:
+            blocks = grid.compute_unique_block_coordinates(
+                depth=depth,
+                intrinsic=K,
+                extrinsic=extrinsic,
+                depth_scale=1.0,
+                depth_max=config.depth_max_m,
+                trunc_voxel_multiplier=trunc_multiplier,
+            )
+        except RuntimeError as exc:
+            # open3d aborts on a crop whose few pixels touch no voxel block; such a frame
+            # adds nothing to the volume, so it is skipped rather than failing the capture.
+            if "No block is touched" not in str(exc):
+                raise
+            continue
+        grid.integrate(
+            block_coords=blocks,
+            depth=depth,
+            intrinsic=K,
+            extrinsic=extrinsic,
             depth_scale=1.0,
-            depth_trunc=config.depth_max_m,
-            convert_rgb_to_intensity=False,
+            depth_max=config.depth_max_m,
+            trunc_voxel_multiplier=trunc_multiplier,
         )
-        camera = o3d.camera.PinholeCameraIntrinsic(
-            width=w, height=h, fx=intr.fx, fy=intr.fy, cx=intr.cx, cy=intr.cy
-        )
-        volume.integrate(rgbd, camera, np.linalg.inv(T))
         n_integrated += 1
     if n_integrated == 0:
         raise EmptyPointCloud("no frame had a valid depth pixel inside the region.")
-    points = np.asarray(volume.extract_point_cloud().points, dtype=np.float32)
-    return points
+    mesh = grid.extract_triangle_mesh(weight_threshold=config.weight_threshold)
+    points = mesh.vertex.positions.numpy().astype(np.float32)
+    # The voxel hash map is filled by parallel threads, so the extraction order varies from run
+    # to run; a canonical order makes the seeded sampling, and so the answer, reproducible.
+    return points[np.lexsort((points[:, 2], points[:, 1], points[:, 0]))]

@@ -51,11 +51,15 @@ class BodyLimitMiddleware:
         limit = self.max_body_bytes
         if length is not None:
             if not length.isdigit():
-                await _send_error(send, 400, "bad_content_length", "Content-Length is not a number.")
+                await _send_error(
+                    send, 400, "bad_content_length", "Content-Length is not a number."
+                )
                 return
             if int(length) > limit:
                 await _send_error(
-                    send, 413, "body_too_large",
+                    send,
+                    413,
+                    "body_too_large",
                     f"the body of {int(length)} bytes is over the limit of {limit} bytes.",
                 )
                 return
@@ -63,8 +67,11 @@ class BodyLimitMiddleware:
             ctype = headers.get("content-type", "")
             if not ctype.lower().startswith("multipart/form-data"):
                 await _send_error(
-                    send, 415, "unsupported_media_type",
-                    f"send multipart/form-data with parts meta and depth, not {ctype or 'nothing'}.",
+                    send,
+                    415,
+                    "unsupported_media_type",
+                    f"send multipart/form-data with parts meta and depth, "
+                    f"not {ctype or 'nothing'}.",
                 )
                 return
         received = 0

@@ -64,7 +64,9 @@ class Timings:
 
 
 def fuse_capture(
-    capture: Capture, preprocessing: Preprocessing, region: Region | None = None,
+    capture: Capture,
+    preprocessing: Preprocessing,
+    region: Region | None = None,
     timings: Timings | None = None,
 ) -> np.ndarray:
     """Segment every frame and fuse the crops into one cloud.
@@ -118,7 +120,9 @@ def network_input(
 
 
 def cloud_feature(
-    points: np.ndarray, encoder: OnnxEncoder, preprocessing: Preprocessing,
+    points: np.ndarray,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
     timings: Timings | None = None,
 ) -> np.ndarray:
     """The 512-D feature of a fused cloud: (M, 3) float32 metres -> (512,) float32."""
@@ -132,7 +136,9 @@ def cloud_feature(
 
 
 def capture_feature(
-    capture: Capture, encoder: OnnxEncoder, preprocessing: Preprocessing,
+    capture: Capture,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
     region: Region | None = None,
 ) -> tuple[np.ndarray, int]:
     """Offline path: the feature of a capture and the number of fused points."""
