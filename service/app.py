@@ -162,6 +162,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             slots.release()
 
+    from service.openapi_doc import document
+
+    app.openapi_schema = None
+    schema = document(app)
+    app.openapi = lambda: schema  # type: ignore[method-assign]
     return app
 
 

@@ -63,12 +63,3 @@ class ErrorResponse(BaseModel):
 class HealthResponse(BaseModel):
     status: str
     detail: str | None = None
-
-
-class ClassifyForm(BaseModel):
-    """Documentation of the multipart body (the route parses it itself to bound its size)."""
-
-    meta: str = Field(description="JSON object: see ClassifyMeta.")
-    depth: list[bytes] = Field(
-        description="One .npy/.npz [N,H,W] stack (uint16 mm or float32 m), or N 16-bit PNGs."
-    )

@@ -19,7 +19,7 @@ class Region:
     """
 
     radius_m: float = 0.45
-    top_m: float = 0.05
+    top_m: float = 0.02
     bottom_m: float = 1.7
     gripper_ball_radius_m: float = 0.06
 
