@@ -1,0 +1,98 @@
+"""The paper's evaluation protocol (Sec. IV): leave one garment per class out.
+
+In iteration r the r-th item of every class is held out, a linear SVM is fitted on the other
+items with C chosen by the same leave-one-item-per-class-out cross-validation run inside the
+training items only, and the held-out configurations are classified. Results are averaged over
+as many iterations as there are items per class.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from model_export.svm import C_GRID, linear_svm
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """Accuracies (0-1) and the confusion matrix (rows true, columns predicted, row-normalised)."""
+
+    classes: tuple[str, ...]
+    overall: float
+    per_class: dict[str, float]
+    confusion: np.ndarray
+    chosen_C: tuple[float, ...]
+
+
+def _folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
+    """Fold r holds the r-th item (sorted ids) of every class that has one."""
+    per_class = {c: sorted(set(items[labels == c])) for c in np.unique(labels)}
+    n_folds = max(len(v) for v in per_class.values())
+    folds = []
+    for r in range(n_folds):
+        held = {v[r] for v in per_class.values() if r < len(v)}
+        folds.append(np.isin(items, list(held)))
+    return folds
+
+
+def _choose_c(x: np.ndarray, y: np.ndarray, items: np.ndarray, grid: tuple[float, ...]) -> float:
+    folds = _folds(y, items)
+    best, best_acc = grid[0], -1.0
+    for C in grid:
+        correct = total = 0
+        for test in folds:
+            train = ~test
+            if test.sum() == 0 or len(np.unique(y[train])) < len(np.unique(y)):
+                continue
+            model = linear_svm(C).fit(x[train], y[train])
+            correct += int((model.predict(x[test]) == y[test]).sum())
+            total += int(test.sum())
+        acc = correct / max(total, 1)
+        if acc > best_acc:
+            best, best_acc = C, acc
+    return best
+
+
+def leave_one_garment_out(
+    features: np.ndarray,
+    labels: np.ndarray,
+    items: np.ndarray,
+    classes: tuple[str, ...],
+    grid: tuple[float, ...] = C_GRID,
+) -> ProtocolResult:
+    """Run the protocol.
+
+    Parameters
+    ----------
+    features : (S, D) float32 feature per configuration.
+    labels : (S,) class names.
+    items : (S,) garment item ids (a configuration belongs to one item).
+    classes : class order of the confusion matrix.
+    """
+    confusion = np.zeros((len(classes), len(classes)))
+    hits = {c: [] for c in classes}
+    overall = []
+    chosen = []
+    for test in _folds(labels, items):
+        train = ~test
+        C = _choose_c(features[train], labels[train], items[train], grid)
+        chosen.append(C)
+        pred = linear_svm(C).fit(features[train], labels[train]).predict(features[test])
+        truth = labels[test]
+        overall.append(float((pred == truth).mean()))
+        for c in classes:
+            sel = truth == c
+            if sel.any():
+                hits[c].append(float((pred[sel] == c).mean()))
+        for t, p in zip(truth, pred, strict=True):
+            confusion[classes.index(t), classes.index(p)] += 1
+    confusion = confusion / np.maximum(confusion.sum(axis=1, keepdims=True), 1)
+    return ProtocolResult(
+        classes=classes,
+        overall=float(np.mean(overall)),
+        per_class={c: float(np.mean(v)) if v else float("nan") for c, v in hits.items()},
+        confusion=confusion,
+        chosen_C=tuple(chosen),
+    )
