@@ -23,7 +23,7 @@ class ProtocolResult:
     overall: float
     per_class: dict[str, float]
     confusion: np.ndarray
-    chosen_C: tuple[float, ...]
+    chosen_c: tuple[float, ...]
 
 
 def _folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
@@ -94,5 +94,5 @@ def leave_one_garment_out(
         overall=float(np.mean(overall)),
         per_class={c: float(np.mean(v)) if v else float("nan") for c, v in hits.items()},
         confusion=confusion,
-        chosen_C=tuple(chosen),
+        chosen_c=tuple(chosen),
     )

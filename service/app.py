@@ -26,6 +26,7 @@ from service.settings import Settings
 from service.wire import DepthPart, UnsupportedMedia, capture_from_wire, region_from_meta
 
 log = logging.getLogger("service")
+MAX_META_BYTES = 4 * 1024 * 1024
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorResponse, "description": "Body over the size cap."},
@@ -147,7 +148,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.post("/v1/classify", response_model=ClassifyResponse, responses=ERRORS)
     def classify(
-        meta: Annotated[str, Form(description="JSON object; schema ClassifyMeta.")],
+        meta: Annotated[
+            str | UploadFile,
+            Form(description="JSON object (a field or a file part); schema ClassifyMeta."),
+        ],
         depth: Annotated[
             list[UploadFile],
             File(description="One .npy/.npz [N,H,W] stack, or N 16-bit PNG frames."),
@@ -170,9 +174,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
-def _classify(bundle: Bundle, meta_json: str, depth: list[UploadFile]) -> ClassifyResponse:
+def _classify(
+    bundle: Bundle, meta_part: str | UploadFile, depth: list[UploadFile]
+) -> ClassifyResponse:
     t0 = time.perf_counter()
     timings = Timings()
+    meta_json = meta_part if isinstance(meta_part, str) else meta_part.file.read(MAX_META_BYTES + 1)
+    if len(meta_json) > MAX_META_BYTES:
+        raise _InvalidMeta(f"meta is over {MAX_META_BYTES} bytes.")
     try:
         meta = ClassifyMeta.model_validate(json.loads(meta_json))
     except json.JSONDecodeError as exc:

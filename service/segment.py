@@ -57,15 +57,17 @@ def _region_corners_world(p_gripper_world: np.ndarray, region: Region) -> np.nda
 
 def _pixel_box(
     corners_world: np.ndarray, T_world_camera: np.ndarray, intr: Intrinsics
-) -> tuple[int, int, int, int] | None:
-    """Pixel bounding box (u0, v0, u1, v1) of the region, or None when it is out of view."""
+) -> tuple[int, int, int, int, float, float] | None:
+    """Pixel bounding box (u0, v0, u1, v1) of the region and its camera-depth range (m), or
+    None when it is out of view."""
     T_camera_world = np.linalg.inv(T_world_camera)
     pc = corners_world @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
-    if np.all(pc[:, 2] <= 0):
+    z_near, z_far = float(pc[:, 2].min()), float(pc[:, 2].max())
+    if z_far <= 0:
         return None
-    if np.any(pc[:, 2] <= 1e-3):
+    if z_near <= 1e-3:
         # The region straddles the image plane: its projection is unbounded, use the whole image.
-        return 0, 0, intr.width, intr.height
+        return 0, 0, intr.width, intr.height, 0.0, z_far
     u = intr.fx * pc[:, 0] / pc[:, 2] + intr.cx
     v = intr.fy * pc[:, 1] / pc[:, 2] + intr.cy
     u0 = max(int(np.floor(u.min())), 0)
@@ -74,7 +76,7 @@ def _pixel_box(
     v1 = min(int(np.ceil(v.max())) + 1, intr.height)
     if u0 >= u1 or v0 >= v1:
         return None
-    return u0, v0, u1, v1
+    return u0, v0, u1, v1, z_near, z_far
 
 
 def segment_frame(
@@ -103,17 +105,20 @@ def segment_frame(
     box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
     if box is None:
         return None
-    u0, v0, u1, v1 = box
+    u0, v0, u1, v1, z_near, z_far = box
     crop = depth_m[v0:v1, u0:u1]
-    vv, uu = np.nonzero(crop > 0)
+    # Every point of the region has a camera depth inside its corners' range, so the wall
+    # and the floor behind or before it are dropped before any back-projection.
+    vv, uu = np.nonzero((crop >= z_near) & (crop <= z_far))
     if vv.size == 0:
         return None
-    z = crop[vv, uu].astype(np.float64)
-    x = (uu + u0 - intrinsics.cx) * z / intrinsics.fx
-    y = (vv + v0 - intrinsics.cy) * z / intrinsics.fy
-    R = T_world_camera[:3, :3]
-    pw = np.stack([x, y, z], axis=1) @ R.T + T_world_camera[:3, 3]
-    d = pw - p_gripper
+    z = crop[vv, uu].astype(np.float32)
+    x = (uu.astype(np.float32) + np.float32(u0 - intrinsics.cx)) * z / np.float32(intrinsics.fx)
+    y = (vv.astype(np.float32) + np.float32(v0 - intrinsics.cy)) * z / np.float32(intrinsics.fy)
+    R = T_world_camera[:3, :3].astype(np.float32)
+    # Work relative to the gripper, in float32: metre-scale offsets lose nothing that matters.
+    t = (T_world_camera[:3, 3] - p_gripper).astype(np.float32)
+    d = np.stack([x, y, z], axis=1) @ R.T + t
     radial2 = d[:, 0] ** 2 + d[:, 1] ** 2
     keep = (
         (radial2 <= region.radius_m**2)

@@ -1,0 +1,113 @@
+"""The committed bundle served by a real uvicorn process, posted to through httpx."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from service.bundle import load_bundle
+from service.pipeline import capture_feature, cloud_feature, fuse_capture
+from service.schemas import ClassifyMeta
+from service.wire import DepthPart, capture_from_wire
+from tests.conftest import DEFAULT_BUNDLE, REPO, SAMPLE_CAPTURE
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    port = _free_port()
+    log_path = tmp_path_factory.mktemp("server") / "server.log"
+    env = dict(
+        os.environ,
+        GARMENT_PORT=str(port),
+        GARMENT_HOST="127.0.0.1",
+        GARMENT_BUNDLE_DIR=str(DEFAULT_BUNDLE),
+    )
+    log = log_path.open("wb")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service"], cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT
+    )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.time() + 60
+    try:
+        while time.time() < deadline:
+            try:
+                if httpx.get(f"{url}/v2/health/ready", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if proc.poll() is not None:
+                raise RuntimeError(log_path.read_text())
+            time.sleep(0.3)
+        else:
+            raise RuntimeError("the service did not become ready in 60 s")
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        log.close()
+
+
+def _post_sample(url: str) -> httpx.Response:
+    meta = (SAMPLE_CAPTURE / "meta.json").read_text()
+    with (SAMPLE_CAPTURE / "depth.npz").open("rb") as f:
+        return httpx.post(
+            f"{url}/v1/classify",
+            data={"meta": meta},
+            files={"depth": ("depth.npz", f, "application/octet-stream")},
+            timeout=60,
+        )
+
+
+@pytest.mark.slow
+def test_the_served_sample_capture_is_classified_with_probabilities(server):
+    r = _post_sample(server)
+    assert r.status_code == 200, r.text
+    body = r.json()
+    manifest = json.loads((DEFAULT_BUNDLE / "bundle.json").read_text())
+    assert body["bundle_id"] == manifest["bundle_id"]
+    assert set(body["probabilities"]) == {"pants", "shorts", "shirt", "tshirt", "towel"}
+    assert sum(body["probabilities"].values()) == pytest.approx(1.0, abs=1e-6)
+    assert body["n_points_fused"] > 2000
+    # The same request gives the same answer: sampling is seeded and fusion order canonical.
+    again = _post_sample(server).json()
+    assert again["probabilities"] == body["probabilities"]
+
+
+@pytest.mark.slow
+def test_a_bad_request_does_not_take_the_server_down(server):
+    r = httpx.post(
+        f"{server}/v1/classify",
+        data={"meta": "{}"},
+        files={"depth": ("d.npy", b"\x93NUMPYbroken")},
+        timeout=30,
+    )
+    assert r.status_code == 422
+    assert httpx.get(f"{server}/v2/health/live", timeout=5).status_code == 200
+    assert _post_sample(server).status_code == 200
+
+
+@pytest.mark.slow
+def test_offline_feature_path_and_served_path_give_the_same_feature():
+    from model_export.wire import read_wire
+
+    bundle = load_bundle(DEFAULT_BUNDLE, threads=1)
+    prep = bundle.preprocessing
+    offline, n_offline = capture_feature(read_wire(SAMPLE_CAPTURE), bundle.encoder, prep)
+    meta = ClassifyMeta.model_validate_json((SAMPLE_CAPTURE / "meta.json").read_text())
+    part = DepthPart("depth.npz", (SAMPLE_CAPTURE / "depth.npz").read_bytes())
+    points = fuse_capture(capture_from_wire(meta, [part]), prep)
+    served = cloud_feature(points, bundle.encoder, prep)
+    assert n_offline == points.shape[0]
+    np.testing.assert_array_equal(offline, served)
