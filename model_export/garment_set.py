@@ -1,6 +1,6 @@
 """Synthetic hanging-garment captures, fused by the service's own pipeline.
 
-    python -m model_export.garment_set --items-per-class 6 --configs-per-item 2 \
+    python -m model_export.garment_set --items-per-class 6 --configs-per-item 3 \
         --out data/cache/garments_first.npz
 
 Each configuration is hung by the cloth solver, rendered by the virtual sensor (gripper, wall,
@@ -46,27 +46,51 @@ def capture_of(config: GarmentConfig) -> Capture:
     """Hang, frame and render one configuration (deterministic in its seeds)."""
     item = make_item(config.class_name, config.item_seed)
     hung = hang_garment(item, config.grasp_mode, config.config_seed)
-    v = hung.vertices_gripper_m
     rng = np.random.default_rng([config.config_seed, config.item_seed, 7])
+    return frame_and_render(
+        hung.vertices_gripper_m, hung.faces, config.n_views, config.width, config.height, rng
+    )
+
+
+def frame_and_render(
+    vertices_gripper_m: np.ndarray,
+    faces: np.ndarray,
+    n_views: int,
+    width: int,
+    height: int,
+    rng: np.random.Generator,
+) -> Capture:
+    """Draw a rig that frames this hung mesh (its length and swing radius) and render it.
+
+    Parameters
+    ----------
+    vertices_gripper_m : (V, 3) float32, metres, gripper frame (pin at the origin, z up).
+    faces : (F, 3) int32.
+    rng : draws the rig, then the arm jitter and the sensor noise.
+    """
+    v = vertices_gripper_m
     rig = sample_rig(
         rng,
-        n_views=config.n_views,
-        width=config.width,
-        height=config.height,
+        n_views=n_views,
+        width=width,
+        height=height,
         garment_length_m=float(max(0.2, -v[:, 2].min())),
         garment_radius_m=float(max(0.1, np.sqrt((v[:, :2] ** 2).sum(1)).max())),
     )
-    return render_capture(v, hung.faces, rig, rng)
+    return render_capture(v, faces, rig, rng)
+
+
+GRASP_CYCLE = ("random", "lowest", "unfolding")
 
 
 def first_batch(items_per_class: int, configs_per_item: int, seed: int) -> list[GarmentConfig]:
-    """Random-grasp and lowest-point configurations of unique items per class."""
+    """Unique items per class, each grasped in turn at random, lowest and unfolding points."""
     configs = []
     for ci, cls in enumerate(CLASSES):
         for i in range(items_per_class):
             item_seed = seed * 100_000 + ci * 1000 + i
             for j in range(configs_per_item):
-                mode = "random" if j % 2 == 0 else "lowest"
+                mode = GRASP_CYCLE[j % len(GRASP_CYCLE)]
                 configs.append(GarmentConfig(cls, item_seed, mode, config_seed=j))
     return configs
 
@@ -116,7 +140,7 @@ def load_set(path: Path) -> tuple[list[GarmentConfig], list[np.ndarray]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--items-per-class", type=int, default=6)
-    ap.add_argument("--configs-per-item", type=int, default=2)
+    ap.add_argument("--configs-per-item", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("data/cache/garments_first.npz"))
     args = ap.parse_args()

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F  # noqa: N812  (the PyTorch convention)
 from torch import nn
 
 
@@ -18,35 +19,45 @@ class NetworkConfig:
     n_classes: int = 55
 
 
-def gather_neighbours(x: torch.Tensor, knn: torch.Tensor) -> torch.Tensor:
+def flat_neighbour_index(knn: torch.Tensor) -> torch.Tensor:
+    """(B, n, k) per-cloud indices -> (B*n*k,) indices into the batch's B*n points."""
+    b, n, _ = knn.shape
+    offsets = (torch.arange(b, device=knn.device) * n).view(b, 1, 1)
+    return (knn + offsets).reshape(-1)
+
+
+def gather_neighbours(x: torch.Tensor, flat_index: torch.Tensor, k: int) -> torch.Tensor:
     """Concatenate the features of each point's k neighbours in distance order.
 
     Parameters
     ----------
     x : (B, n, d) float32 per-point features.
-    knn : (B, n, k) int64 neighbour indices into the n points of the same cloud.
+    flat_index : (B*n*k,) int64 from `flat_neighbour_index`.
 
     Returns
     -------
-    (B, n, k*d) float32.
+    (B*n, k*d) float32.
     """
     b, n, d = x.shape
-    k = knn.shape[2]
-    offsets = (torch.arange(b, device=x.device) * n).view(b, 1, 1)
-    flat = (knn + offsets).reshape(-1)
-    return x.reshape(b * n, d)[flat].reshape(b, n, k * d)
+    # embedding's backward is a sorted segment sum, much faster on CPU than index_put_.
+    return F.embedding(flat_index, x.reshape(b * n, d)).reshape(b * n, k * d)
 
 
 class KnnConv(nn.Module):
-    """KnnConv(k, d, m): a 1x1 Conv1d over the (k*d)-channel neighbourhood tensor."""
+    """KnnConv(k, d, m): a 1x1 Conv1d over the (k*d)-channel neighbourhood tensor.
+
+    The 1x1 convolution is applied as the equivalent matrix product on (B*n, k*d) rows.
+    """
 
     def __init__(self, k: int, d: int, m: int) -> None:
         super().__init__()
+        self.k = k
         self.conv = nn.Conv1d(k * d, m, kernel_size=1)
 
-    def forward(self, x: torch.Tensor, knn: torch.Tensor) -> torch.Tensor:
-        """(B, n, d), (B, n, k) -> (B, m, n)."""
-        return self.conv(gather_neighbours(x, knn).transpose(1, 2))
+    def forward(self, x: torch.Tensor, flat_index: torch.Tensor) -> torch.Tensor:
+        """(B, n, d), (B*n*k,) -> (B*n, m)."""
+        rows = gather_neighbours(x, flat_index, self.k)
+        return F.linear(rows, self.conv.weight.squeeze(-1), self.conv.bias)
 
 
 class Encoder(nn.Module):
@@ -62,13 +73,15 @@ class Encoder(nn.Module):
 
     def forward(self, points: torch.Tensor, knn: torch.Tensor) -> torch.Tensor:
         """(B, n, 3) float32, (B, n, k) int64 -> (B, 512) float32."""
+        b, n, _ = points.shape
+        flat = flat_neighbour_index(knn)
         x = points
         last = len(self.convs) - 1
         for i, (conv, norm) in enumerate(zip(self.convs, self.norms, strict=True)):
-            h = norm(conv(x, knn))
+            h = norm(conv(x, flat))
             if i < last:
                 h = torch.relu(h)
-            x = h.transpose(1, 2)
+            x = h.reshape(b, n, -1)
         return x.amax(dim=1)
 
 

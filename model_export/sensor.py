@@ -116,7 +116,9 @@ def sample_rig(
         wall_behind_axis_m=float(rng.uniform(*wall_behind_range_m)),
         wall_yaw_rad=float(rng.uniform(-0.25, 0.25)),
         table=bool(rng.random() < table_probability),
-        table_y_m=float(side * rng.uniform(0.7, 1.0)),
+        # The near edge stays >= 0.6 m from the wrist axis, outside the default region: the
+        # segmentation assumes a cell kept clear around the hanging garment.
+        table_y_m=float(side * rng.uniform(0.9, 1.2)),
         table_x_m=float(rng.uniform(-0.2, 0.4)),
         table_height_m=float(rng.uniform(0.7, 0.8)),
     )

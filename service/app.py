@@ -18,12 +18,18 @@ from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.bundle import Bundle, load_bundle
-from service.errors import BundleError, PipelineError
+from service.errors import BundleError, EmptyPointCloud, PipelineError
 from service.limits import BodyLimitMiddleware, BodyTooLarge
 from service.pipeline import Timings, cloud_feature, fuse_capture
 from service.schemas import ClassifyMeta, ClassifyResponse, ErrorResponse, HealthResponse
 from service.settings import Settings
-from service.wire import DepthPart, UnsupportedMedia, capture_from_wire, region_from_meta
+from service.wire import (
+    DepthPart,
+    UnsupportedMedia,
+    capture_from_wire,
+    decode_points,
+    region_from_meta,
+)
 
 log = logging.getLogger("service")
 MAX_META_BYTES = 4 * 1024 * 1024
@@ -90,7 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(
         BodyLimitMiddleware,
         max_body_bytes=settings.max_body_bytes,
-        multipart_paths=("/v1/classify",),
+        multipart_paths=("/v1/classify", "/v1/classify/points"),
     )
 
     def ready_bundle() -> Bundle:
@@ -166,6 +172,34 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             slots.release()
 
+    @app.post("/v1/classify/points", response_model=ClassifyResponse, responses=ERRORS)
+    def classify_points(
+        points: Annotated[
+            UploadFile,
+            File(
+                description="A cloud fused elsewhere: .npy (M, 3) float metres, PLY or PCD, in "
+                "a gravity-aligned frame (z up), e.g. the gripper's position with world axes."
+            ),
+        ],
+    ) -> ClassifyResponse:
+        """Classify a point cloud that was fused elsewhere."""
+        bundle = ready_bundle()
+        if not slots.acquire(blocking=False):
+            raise Overloaded
+        try:
+            t0 = time.perf_counter()
+            timings = Timings()
+            cloud = decode_points(DepthPart(points.filename or "points", points.file.read()))
+            if cloud.shape[0] < bundle.preprocessing.min_fused_points:
+                raise EmptyPointCloud(
+                    f"the cloud has {cloud.shape[0]} valid points; at least "
+                    f"{bundle.preprocessing.min_fused_points} are needed."
+                )
+            timings.stage("decode", t0)
+            return _answer(bundle, cloud, timings, t0)
+        finally:
+            slots.release()
+
     from service.openapi_doc import document
 
     app.openapi_schema = None
@@ -191,8 +225,12 @@ def _classify(
     parts = [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]
     capture = capture_from_wire(meta, parts)
     region = region_from_meta(meta, bundle.preprocessing.region)
-    t = timings.stage("decode", t0)
+    timings.stage("decode", t0)
     points = fuse_capture(capture, bundle.preprocessing, region, timings)
+    return _answer(bundle, points, timings, t0)
+
+
+def _answer(bundle: Bundle, points: np.ndarray, timings: Timings, t0: float) -> ClassifyResponse:
     feature = cloud_feature(points, bundle.encoder, bundle.preprocessing, timings)
     t = time.perf_counter()
     proba = bundle.classifier.probabilities(feature[None])[0]

@@ -10,7 +10,7 @@ import numpy as np
 from PIL import Image
 
 from service.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
-from service.errors import InvalidCapture, PipelineError
+from service.errors import InvalidCapture, InvalidPointCloud, PipelineError
 from service.schemas import ClassifyMeta
 from service.segment import Region
 
@@ -140,3 +140,40 @@ def capture_from_wire(meta: ClassifyMeta, parts: list[DepthPart]) -> Capture:
     except ValueError as exc:
         raise InvalidCapture(f"poses must be 4x4 nested lists of numbers: {exc}") from exc
     return validate_capture(depth_m, intrinsics, T_world_camera, T_world_gripper)
+
+
+MAX_CLOUD_POINTS = 2_000_000
+
+
+def decode_points(part: DepthPart) -> np.ndarray:
+    """A point cloud part (.npy (M, 3) float, ASCII/binary PLY or PCD) as (M, 3) float32 metres."""
+    head = part.data[:16]
+    if head.startswith(NPY_MAGIC):
+        points = _load_npy(part.data)
+    elif head.startswith(b"ply") or head.lstrip().startswith((b"# .PCD", b"VERSION", b"FIELDS")):
+        points = _load_with_open3d(part.data, ".ply" if head.startswith(b"ply") else ".pcd")
+    else:
+        raise UnsupportedMedia(f"points part {part.filename!r} is neither .npy, PLY nor PCD.")
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidPointCloud(f"points must be an (M, 3) array, got shape {points.shape}.")
+    if points.dtype.kind != "f":
+        raise InvalidPointCloud(f"points must be floating point metres, got {points.dtype}.")
+    if points.shape[0] > MAX_CLOUD_POINTS:
+        raise InvalidPointCloud(f"{points.shape[0]} points is over the {MAX_CLOUD_POINTS} limit.")
+    points = points[np.all(np.isfinite(points), axis=1)]
+    return points.astype(np.float32)
+
+
+def _load_with_open3d(data: bytes, suffix: str) -> np.ndarray:
+    import tempfile
+
+    import open3d as o3d
+
+    with tempfile.NamedTemporaryFile(suffix=suffix) as f:
+        f.write(data)
+        f.flush()
+        cloud = o3d.io.read_point_cloud(f.name, format=suffix[1:])
+    points = np.asarray(cloud.points)
+    if points.size == 0:
+        raise InvalidPointCloud(f"the {suffix[1:].upper()} part holds no readable point.")
+    return points

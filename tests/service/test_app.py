@@ -225,3 +225,42 @@ def test_a_bundle_for_another_pipeline_version_is_refused(tiny_bundle, tmp_path)
 def test_unknown_route_is_a_json_404(client):
     r = client.get("/nope")
     assert r.status_code == 404 and r.json()["code"] == "http_404"
+
+
+def _sphere_points(n=3000, seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    return (0.15 * v / np.linalg.norm(v, axis=1, keepdims=True) + [0.1, 0, -0.4]).astype(np.float32)
+
+
+def test_classify_points_takes_npy_and_ply_and_agrees(client, tmp_path):
+    import open3d as o3d
+
+    pts = _sphere_points()
+    a = client.post("/v1/classify/points", files={"points": ("c.npy", _npy(pts))})
+    assert a.status_code == 200, a.text
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+    o3d.io.write_point_cloud(str(tmp_path / "c.ply"), cloud, write_ascii=False)
+    b = client.post(
+        "/v1/classify/points", files={"points": ("c.ply", (tmp_path / "c.ply").read_bytes())}
+    )
+    assert b.status_code == 200, b.text
+    assert a.json()["n_points_fused"] == b.json()["n_points_fused"] == 3000
+    for k in CLASSES:
+        assert b.json()["probabilities"][k] == pytest.approx(a.json()["probabilities"][k], abs=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("payload", "status", "code"),
+    [
+        (np.zeros((10, 3), np.float32), 422, "empty_point_cloud"),
+        (np.zeros((100, 2), np.float32), 422, "invalid_point_cloud"),
+        (np.zeros((100, 3), np.int32), 422, "invalid_point_cloud"),
+        (b"GIF89a-not-a-cloud", 415, "unsupported_media_type"),
+    ],
+)
+def test_bad_point_clouds_are_refused_with_a_code(client, payload, status, code):
+    data = payload if isinstance(payload, bytes) else _npy(payload)
+    r = client.post("/v1/classify/points", files={"points": ("c.bin", data)})
+    assert r.status_code == status, r.text
+    assert r.json()["code"] == code
