@@ -25,10 +25,16 @@ class RegionIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    radius_m: float | None = Field(default=None, gt=0, le=5)
-    top_m: float | None = Field(default=None, ge=-5, le=5)
-    bottom_m: float | None = Field(default=None, gt=0, le=5)
-    gripper_ball_radius_m: float | None = Field(default=None, ge=0, le=5)
+    radius_m: float | None = Field(default=None, gt=0, le=1.0, description="Cylinder radius.")
+    top_m: float | None = Field(
+        default=None, ge=-2.5, le=0.5, description="How far the cylinder reaches above the gripper."
+    )
+    bottom_m: float | None = Field(
+        default=None, gt=0, le=2.5, description="How far the cylinder reaches below the gripper."
+    )
+    gripper_ball_radius_m: float | None = Field(
+        default=None, ge=0, le=1.0, description="Ball around the gripper that is cut away."
+    )
 
 
 class ClassifyMeta(BaseModel):

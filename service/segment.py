@@ -9,6 +9,10 @@ import numpy as np
 from service.capture import Intrinsics
 from service.errors import InvalidCapture
 
+MAX_RADIUS_M = 1.0
+MAX_BOTTOM_M = 2.5
+MAX_TOP_M = 0.5
+
 
 @dataclass(frozen=True)
 class Region:
@@ -33,8 +37,17 @@ class Region:
             raise InvalidCapture("region top_m must lie above its bottom.")
         if self.gripper_ball_radius_m < 0:
             raise InvalidCapture("region gripper_ball_radius_m must not be negative.")
-        if self.radius_m > 5 or self.bottom_m > 5 or self.top_m > 5:
-            raise InvalidCapture("region extends more than 5 m from the gripper.")
+        if (
+            self.radius_m > MAX_RADIUS_M
+            or self.bottom_m > MAX_BOTTOM_M
+            or self.top_m > MAX_TOP_M
+            or self.gripper_ball_radius_m > MAX_RADIUS_M
+        ):
+            raise InvalidCapture(
+                f"the region may reach at most {MAX_RADIUS_M} m from the axis, {MAX_BOTTOM_M} m "
+                f"below and {MAX_TOP_M} m above the gripper: a hanging garment fits, and the "
+                "fusion work stays bounded."
+            )
 
 
 @dataclass(frozen=True)
