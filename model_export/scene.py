@@ -1,9 +1,8 @@
 """The geometry a virtual depth camera sees: garment, gripper, wall, floor, table; ray casting.
 
-Two ray-casting scenes are built once per capture: a static one in the world frame (wall, floor,
-table) and a moving one in the gripper frame (garment and gripper, which turn with the wrist).
-Every frame casts its camera rays into both, the rays moved into the gripper frame for the
-second, so no acceleration structure is rebuilt per frame.
+Two ray-casting scenes are built once per capture: the room in the world frame (wall, floor,
+table) and the held scene in the gripper frame (garment and gripper, which turn with the wrist).
+Camera rays are moved into either frame, so no acceleration structure is rebuilt per frame.
 """
 
 from __future__ import annotations
@@ -22,6 +21,8 @@ LABEL_TABLE = 5
 
 # A ray from the projector that stops short of the point by more than this is occluded.
 SHADOW_TOL_M = 0.005
+# Room meshes farther than this from every point of a hull are taken not to cross it.
+CLEARANCE_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -113,8 +114,27 @@ def _transform(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
     return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
+def _rays(T_scene_camera: np.ndarray, origin_camera, dirs_camera: np.ndarray) -> o3d.core.Tensor:
+    """(..., 6) float32 rays in the scene frame from camera-frame origin(s) and directions.
+
+    The rotation is written out element by element, so a pixel's ray does not depend on which
+    other pixels are cast with it: a cropped cast reproduces the full cast exactly.
+    """
+    R = T_scene_camera[:3, :3].astype(np.float32)
+    rays = np.empty(dirs_camera.shape[:-1] + (6,), dtype=np.float32)
+    rays[..., :3] = _transform(T_scene_camera, np.asarray(origin_camera, dtype=np.float64))
+    d0, d1, d2 = dirs_camera[..., 0], dirs_camera[..., 1], dirs_camera[..., 2]
+    for k in range(3):
+        rays[..., 3 + k] = d0 * R[k, 0] + d1 * R[k, 1] + d2 * R[k, 2]
+    return o3d.core.Tensor.from_numpy(rays)
+
+
 class SceneRaycaster:
-    """Casts camera rays into the static room and the turning garment-and-gripper."""
+    """Casts rays into the static room and the turning garment-and-gripper (the held scene).
+
+    Every method takes its rays in the optical camera frame with the transform from that frame
+    into the scene's own frame (world for the room, gripper for the held scene).
+    """
 
     def __init__(
         self,
@@ -123,19 +143,21 @@ class SceneRaycaster:
         layout: SceneLayout,
         T_world_stage: np.ndarray,
     ) -> None:
-        self._static = o3d.t.geometry.RaycastingScene()
-        self._moving = o3d.t.geometry.RaycastingScene()
-        static = {
-            self._add(self._static, _transform(T_world_stage, v), f): label
-            for label, v, f in room_meshes(layout)
-        }
+        self._room = o3d.t.geometry.RaycastingScene()
+        self._held = o3d.t.geometry.RaycastingScene()
+        meshes = [(label, _transform(T_world_stage, v), f) for label, v, f in room_meshes(layout)]
+        room = {self._add(self._room, v, f): label for label, v, f in meshes}
+        self._room_vertices_world_m = [v for _, v, _ in meshes]
         grip_v, grip_f = gripper_mesh()
-        moving = {
-            self._add(self._moving, vertices_gripper_m, faces): LABEL_GARMENT,
-            self._add(self._moving, grip_v, grip_f): LABEL_GRIPPER,
+        held = {
+            self._add(self._held, vertices_gripper_m, faces): LABEL_GARMENT,
+            self._add(self._held, grip_v, grip_f): LABEL_GRIPPER,
         }
-        self._static_labels = self._label_table(static)
-        self._moving_labels = self._label_table(moving)
+        self._room_labels = self._label_table(room)
+        self._held_labels = self._label_table(held)
+        self.held_vertices_gripper_m = np.concatenate(
+            [np.asarray(vertices_gripper_m, dtype=np.float64), grip_v.astype(np.float64)]
+        )
 
     @staticmethod
     def _label_table(labels_by_id: dict[int, int]) -> np.ndarray:
@@ -153,73 +175,69 @@ class SceneRaycaster:
         return int(scene.add_triangles(v, f))
 
     @staticmethod
-    def _cast(scene, origin: np.ndarray, dirs: np.ndarray, labels: np.ndarray | None = None):
-        rays = np.empty(dirs.shape[:-1] + (6,), dtype=np.float32)
-        rays[..., :3] = origin
-        rays[..., 3:] = dirs
-        hit = scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
+    def _cast(scene, labels, rays_camera: np.ndarray, T_scene_camera: np.ndarray):
+        rays = _rays(T_scene_camera, np.zeros(3), rays_camera)
+        hit = scene.cast_rays(rays)
+        # With z = 1 directions and rigid poses, the hit distance is the optical depth itself.
         t = hit["t_hit"].numpy()
-        if labels is None:
-            return t
-        ids = hit["geometry_ids"].numpy()
-        label = labels[np.minimum(ids, len(labels) - 1)]
-        # Unnormalised: the caller divides by the ray length, which no rotation changes.
-        cos = np.abs(np.einsum("...k,...k->...", hit["primitive_normals"].numpy(), dirs))
-        return t, label, cos
+        label = labels[np.minimum(hit["geometry_ids"].numpy(), len(labels) - 1)]
+        n, d = hit["primitive_normals"].numpy(), rays.numpy()[..., 3:]
+        cos = np.abs(n[..., 0] * d[..., 0] + n[..., 1] * d[..., 1] + n[..., 2] * d[..., 2])
+        x, y, z = rays_camera[..., 0], rays_camera[..., 1], rays_camera[..., 2]
+        return t, label, cos / np.sqrt(x * x + y * y + z * z)
 
-    def _ray_length(self, rays_camera: np.ndarray) -> np.ndarray:
-        if getattr(self, "_rays_id", None) is not rays_camera:
-            self._rays_id = rays_camera
-            self._rays_len = np.linalg.norm(rays_camera, axis=-1)
-        return self._rays_len
+    def cast_room(self, rays_camera: np.ndarray, T_world_camera: np.ndarray):
+        """First hits in the room; see `cast_held`."""
+        return self._cast(self._room, self._room_labels, rays_camera, T_world_camera)
 
-    def cast(
-        self, rays_camera: np.ndarray, T_world_camera: np.ndarray, T_world_gripper: np.ndarray
+    def cast_held(
+        self, rays_camera: np.ndarray, T_gripper_camera: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """First hits of one frame's camera rays.
+        """First hits on the garment and the gripper.
 
         Parameters
         ----------
-        rays_camera : (H, W, 3) float32, ray directions in the optical camera frame with z = 1.
-        T_world_camera, T_world_gripper : (4, 4) float64 poses of this frame.
+        rays_camera : (..., 3) float32, ray directions in the optical camera frame with z = 1.
+        T_gripper_camera : (4, 4) float64 pose of the camera in the gripper frame.
 
         Returns
         -------
-        z_m : (H, W) float32, metres along the optical axis; inf where nothing is hit.
-        labels : (H, W) uint8, LABEL_* of the surface hit.
-        cos_incidence : (H, W) float32, |cos| of the angle between ray and surface normal.
+        z_m : (...) float32, metres along the optical axis; inf where nothing is hit.
+        labels : (...) uint8, LABEL_* of the surface hit.
+        cos_incidence : (...) float32, |cos| of the angle between ray and surface normal.
         """
-        T_gripper_camera = np.linalg.inv(T_world_gripper) @ T_world_camera
-        # With z = 1 directions and rigid poses, the hit distance is the optical depth itself.
-        t_s, lab_s, cos_s = self._cast(
-            self._static,
-            T_world_camera[:3, 3],
-            rays_camera @ T_world_camera[:3, :3].T.astype(np.float32),
-            self._static_labels,
-        )
-        t_m, lab_m, cos_m = self._cast(
-            self._moving,
-            T_gripper_camera[:3, 3],
-            rays_camera @ T_gripper_camera[:3, :3].T.astype(np.float32),
-            self._moving_labels,
-        )
-        moving_first = t_m < t_s
-        z_m = np.where(moving_first, t_m, t_s).astype(np.float32)
-        labels = np.where(moving_first, lab_m, lab_s)
-        cos_incidence = np.where(moving_first, cos_m, cos_s) / self._ray_length(rays_camera)
-        return z_m, labels, cos_incidence
+        return self._cast(self._held, self._held_labels, rays_camera, T_gripper_camera)
 
-    def visible_from(
-        self, origin_world_m: np.ndarray, points_world_m: np.ndarray, T_world_gripper: np.ndarray
-    ) -> np.ndarray:
-        """(M,) bool: whether each of the (M, 3) world points is seen from origin_world_m."""
-        dirs_world = (points_world_m - origin_world_m).astype(np.float32)
-        t_s = self._cast(self._static, origin_world_m, dirs_world)
-        T_gripper_world = np.linalg.inv(T_world_gripper)
-        dirs_gripper = (dirs_world @ T_gripper_world[:3, :3].T).astype(np.float32)
-        origin_gripper = _transform(T_gripper_world, origin_world_m[None])[0]
-        t_m = self._cast(self._moving, origin_gripper, dirs_gripper)
-        # t is in units of the full projector-to-point vector, so 1 is the point itself.
-        length_m = np.sqrt(np.einsum("ij,ij->i", dirs_world, dirs_world))
-        tol = SHADOW_TOL_M / np.maximum(length_m, 1e-6)
-        return np.minimum(t_s, t_m) >= 1.0 - tol
+    @staticmethod
+    def _occluded(scene, origin_camera, points_camera: np.ndarray, T_scene_camera) -> np.ndarray:
+        dirs = points_camera - np.asarray(origin_camera, dtype=np.float32)
+        length_m = np.sqrt(dirs[:, 0] ** 2 + dirs[:, 1] ** 2 + dirs[:, 2] ** 2)
+        # A blocker closer than SHADOW_TOL_M to the point does not count: the rays stop short.
+        dirs *= (1.0 - SHADOW_TOL_M / np.maximum(length_m, 1e-6))[:, None]
+        rays = _rays(T_scene_camera, origin_camera, dirs)
+        return scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy()
+
+    def room_shadows(self, origin_camera, points_camera, T_world_camera) -> np.ndarray:
+        """(M,) bool: whether the room hides any of the (M, 3) points from origin_camera."""
+        return self._occluded(self._room, origin_camera, points_camera, T_world_camera)
+
+    def room_may_shadow(self, points_camera: np.ndarray, T_world_camera: np.ndarray) -> bool:
+        """Whether a room mesh can meet the convex hull of the (M, 3) points: False only when
+        each mesh is a plane with all points on one side, or its bounding box is disjoint."""
+        lo, hi = points_camera.min(axis=0), points_camera.max(axis=0)
+        for vertices_world in self._room_vertices_world_m:
+            v = _transform(np.linalg.inv(T_world_camera), vertices_world)
+            if np.any(v.max(axis=0) < lo - CLEARANCE_M) or np.any(v.min(axis=0) > hi + CLEARANCE_M):
+                continue
+            normal = np.cross(v[1] - v[0], v[2] - v[0])
+            normal /= np.linalg.norm(normal)
+            if np.abs((v - v[0]) @ normal).max() < 1e-6:
+                side = (points_camera - v[0]) @ normal
+                if side.min() > CLEARANCE_M or side.max() < -CLEARANCE_M:
+                    continue
+            return True
+        return False
+
+    def held_shadows(self, origin_camera, points_camera, T_gripper_camera) -> np.ndarray:
+        """(M,) bool: whether garment or gripper hide any (M, 3) points from origin_camera."""
+        return self._occluded(self._held, origin_camera, points_camera, T_gripper_camera)

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from model_export.scene import SceneLayout, SceneRaycaster
+from model_export.sensor_frames import FrameCaster
 from model_export.sensor_noise import VGA_FOCAL_PX, SensorNoise, apply_noise
 from model_export.wire import read_wire as read_wire
 from model_export.wire import write_wire as write_wire
@@ -226,24 +227,34 @@ def render_labelled(
     vertices_gripper_m: np.ndarray, faces: np.ndarray, rig: SensorRig, rng: np.random.Generator
 ) -> RenderedCapture:
     """Render a wrist turn and keep which surface every pixel shows; see `render_capture`."""
+    return _render(vertices_gripper_m, faces, rig, rng, full_cast=False)
+
+
+def _render(
+    vertices_gripper_m: np.ndarray,
+    faces: np.ndarray,
+    rig: SensorRig,
+    rng: np.random.Generator,
+    full_cast: bool,
+) -> RenderedCapture:
+    """full_cast casts every pixel into every scene every frame: the oracle of the fast path."""
     intrinsics = rig.intrinsics
-    rays_camera = pixel_rays(intrinsics)
     T_world_gripper = gripper_poses(rig)
     T_world_camera = camera_poses(rig, rng)
     caster = SceneRaycaster(vertices_gripper_m, faces, rig.scene, rig.T_world_stage)
+    frames = FrameCaster(
+        caster,
+        pixel_rays(intrinsics),
+        intrinsics,
+        baseline_m=rig.noise.baseline_m,
+        projector_shadow=rig.noise.projector_shadow,
+        full=full_cast,
+    )
     shape = (rig.n_views, rig.height, rig.width)
     depth_m = np.zeros(shape, dtype=np.float32)
     labels = np.zeros(shape, dtype=np.uint8)
     for i in range(rig.n_views):
-        T_wc, T_wg = T_world_camera[i], T_world_gripper[i]
-        z_m, labels[i], cos_incidence = caster.cast(rays_camera, T_wc, T_wg)
-        lit = np.ones(z_m.shape, dtype=bool)
-        if rig.noise.projector_shadow:
-            hit = np.isfinite(z_m)
-            points_camera = rays_camera[hit] * z_m[hit, None]
-            R, t = T_wc[:3, :3], T_wc[:3, 3]
-            projector_world = t + R[:, 0] * rig.noise.baseline_m
-            lit[hit] = caster.visible_from(projector_world, points_camera @ R.T + t, T_wg)
+        z_m, labels[i], cos_incidence, lit = frames.cast(T_world_camera[i], T_world_gripper[i])
         depth_m[i] = apply_noise(z_m, cos_incidence, lit, rig.noise, rng)
     T_c = T_world_camera[0] if rig.mount == "fixed" else T_world_camera
     capture = validate_capture(depth_m, intrinsics, T_c, T_world_gripper)

@@ -1,13 +1,19 @@
-"""Milliseconds per rendered frame of the virtual sensor: python -m model_export.sensor_bench."""
+"""Milliseconds per rendered frame of the virtual sensor: python -m model_export.sensor_bench.
+
+"fast" is what `render_capture` does; "full cast" casts every pixel into every scene each frame.
+"""
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
-from model_export.sensor import render_capture, sample_rig
+from model_export.sensor import _render, sample_rig
 from model_export.sensor_noise import SensorNoise
+
+N_VIEWS = 36
 
 
 def hanging_sheet(width_m=0.6, length_m=1.0, n_u=61, n_v=101) -> tuple[np.ndarray, np.ndarray]:
@@ -24,14 +30,18 @@ def hanging_sheet(width_m=0.6, length_m=1.0, n_u=61, n_v=101) -> tuple[np.ndarra
 
 def main() -> None:
     vertices, faces = hanging_sheet()
-    for width, height in ((640, 480), (320, 240)):
+    cores = len(os.sched_getaffinity(0))
+    print(f"{N_VIEWS} views, {len(faces)} garment faces, {cores} cores (pin with taskset -c 0)")
+    for mount in ("fixed", "arm"):
         for name, noise in (("noisy", SensorNoise()), ("noise-free", SensorNoise.none())):
-            rng = np.random.default_rng(0)
-            rig = sample_rig(rng, n_views=12, width=width, height=height, noise=noise)
-            start = time.perf_counter()
-            render_capture(vertices, faces, rig, rng)
-            ms = 1000 * (time.perf_counter() - start) / rig.n_views
-            print(f"{width}x{height} {name:10s}: {ms:6.1f} ms per frame ({len(faces)} faces)")
+            for path, full_cast in (("fast", False), ("full cast", True)):
+                rng = np.random.default_rng(0)
+                rig = sample_rig(rng, n_views=N_VIEWS, mount=mount, noise=noise)
+                start = time.perf_counter()
+                _render(vertices, faces, rig, rng, full_cast=full_cast)
+                ms = 1000 * (time.perf_counter() - start) / rig.n_views
+                label = f"{rig.width}x{rig.height} {mount:5s} {name:10s} {path:9s}"
+                print(f"{label}: {ms:6.1f} ms per frame")
 
 
 if __name__ == "__main__":

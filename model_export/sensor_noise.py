@@ -66,14 +66,30 @@ class SensorNoise:
 
 def _edge_pixels(z_m: np.ndarray, noise: SensorNoise) -> np.ndarray:
     edge = np.zeros(z_m.shape, dtype=bool)
+    rel = np.float32(noise.edge_jump_rel)
     with np.errstate(invalid="ignore"):
         for a, b in ((z_m[:, :-1], z_m[:, 1:]), (z_m[:-1, :], z_m[1:, :])):
-            jump = np.abs(a - b) > noise.edge_jump_rel * np.minimum(a, b)
+            jump = np.abs(a - b) > rel * np.minimum(a, b)
             edge[: a.shape[0], : a.shape[1]] |= jump
             edge[-a.shape[0] :, -a.shape[1] :] |= jump
     if noise.edge_band_px > 1:
         edge = ndimage.binary_dilation(edge, iterations=noise.edge_band_px - 1)
     return edge & np.isfinite(z_m)
+
+
+def _bernoulli_indices(rng: np.random.Generator, n: int, p: float) -> np.ndarray:
+    """Sorted indices of the successes among n independent trials of probability p.
+
+    Drawn as geometric gaps between successes: the same law as `rng.random(n) < p`, with about
+    n p draws instead of n.
+    """
+    expected = n * p
+    gaps = rng.geometric(p, int(expected + 6.0 * np.sqrt(expected) + 16))
+    positions = np.cumsum(gaps) - 1
+    while positions[-1] < n:
+        more = rng.geometric(p, int(expected / 4 + 16))
+        positions = np.concatenate([positions, positions[-1] + np.cumsum(more)])
+    return positions[positions < n]
 
 
 def apply_noise(
@@ -95,21 +111,26 @@ def apply_noise(
     -------
     depth_m : (H, W) float32, metres; 0 marks a missing pixel.
     """
-    z = z_true_m.astype(np.float64)
-    hit = np.isfinite(z) & (z > 0)
-    valid = hit & lit
+    z = np.asarray(z_true_m, dtype=np.float32)
+    valid = np.isfinite(z) & (z > 0) & lit
     if noise.max_incidence_deg < 90.0:
-        valid &= cos_incidence >= np.cos(np.deg2rad(noise.max_incidence_deg))
+        valid &= cos_incidence >= np.float32(np.cos(np.deg2rad(noise.max_incidence_deg)))
     if noise.edge_band_px > 0:
-        valid &= ~(_edge_pixels(z, noise) & (rng.random(z.shape) < noise.edge_dropout_prob))
+        edge = np.flatnonzero(_edge_pixels(z, noise))
+        dropped = edge[rng.random(edge.size, dtype=np.float32) < noise.edge_dropout_prob]
+        valid.reshape(-1)[dropped] = False
     if noise.speckle_fraction > 0:
-        valid &= rng.random(z.shape) >= noise.speckle_fraction
-    z = np.where(hit, z, 1.0)
-    z = z + noise.axial_sigma_m(z) * rng.standard_normal(z.shape)
+        valid.reshape(-1)[_bernoulli_indices(rng, z.size, noise.speckle_fraction)] = False
+    z = np.where(valid, z, np.float32(1.0))
+    if noise.axial_sigma_base_m > 0 or noise.axial_sigma_quad_per_m > 0:
+        sigma_m = noise.axial_sigma_m(z).astype(np.float32, copy=False)
+        sigma_m *= rng.standard_normal(z.shape, dtype=np.float32)
+        z += sigma_m
     if noise.disparity_subpixel > 0:
-        fb = noise.disparity_focal_px * noise.baseline_m
+        fb_sub = np.float32(noise.disparity_focal_px * noise.baseline_m * noise.disparity_subpixel)
+        disparity = np.rint(fb_sub / np.maximum(z, np.float32(1e-3)))
+        valid &= disparity > 0
         with np.errstate(divide="ignore"):
-            disparity = np.round(fb / np.maximum(z, 1e-3) * noise.disparity_subpixel)
-            z = np.where(disparity > 0, fb * noise.disparity_subpixel / disparity, 0.0)
+            z = fb_sub / disparity
     valid &= (z >= noise.min_range_m) & (z <= noise.max_range_m) & (z > 0)
-    return np.where(valid, z, 0.0).astype(np.float32)
+    return np.where(valid, z, np.float32(0.0))

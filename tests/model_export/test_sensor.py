@@ -8,9 +8,10 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from model_export.scene import LABEL_GARMENT, LABEL_WALL, SceneLayout
+from model_export.scene import LABEL_GARMENT, LABEL_WALL, SceneLayout, SceneRaycaster
 from model_export.sensor import (
     SensorRig,
+    _render,
     gripper_poses,
     in_view,
     pixel_rays,
@@ -118,6 +119,32 @@ def test_gripper_and_wall_are_in_every_frame():
         points = points_in_gripper_frame(capture, i, valid)
         on_gripper = (np.abs(points[:, :2]).max(axis=1) < 0.06) & (points[:, 2] > 0.04)
         assert on_gripper.sum() > 100
+
+
+@pytest.mark.parametrize("projector_shadow", [False, True])
+def test_cropped_and_cached_cast_equals_the_full_cast_for_a_fixed_camera(projector_shadow):
+    noise = replace(SensorNoise.none(), projector_shadow=projector_shadow)
+    rig = sample_rig(np.random.default_rng(12), n_views=8, width=320, height=240, noise=noise)
+    rig = replace(rig, scene=replace(rig.scene, table=True, table_y_m=0.7))
+    mesh = box_below_grasp((0.3, 0.5, 0.9))
+    fast = _render(*mesh, rig, np.random.default_rng(0), full_cast=False)
+    full = _render(*mesh, rig, np.random.default_rng(0), full_cast=True)
+    np.testing.assert_array_equal(fast.capture.depth_m, full.capture.depth_m)
+    np.testing.assert_array_equal(fast.labels, full.labels)
+    garment = (full.labels == LABEL_GARMENT).mean(axis=(1, 2))
+    assert np.all((garment > 0.01) & (garment < 0.5))
+    if projector_shadow:
+        shaded = (full.capture.depth_m == 0) & (full.labels != LABEL_GARMENT)
+        assert shaded.sum() > 100 * rig.n_views
+
+
+def test_room_may_shadow_only_a_hull_that_a_room_mesh_meets():
+    layout = SceneLayout(wall_behind_axis_m=1.0, table=True, table_y_m=0.85, table_x_m=0.2)
+    caster = SceneRaycaster(*box_below_grasp(), layout, np.eye(4))
+    clear = np.array([[2.0, 0.0, 1.6], [0.0, 0.2, 1.0], [0.0, -0.2, 1.9]])
+    assert not caster.room_may_shadow(clear, np.eye(4))
+    for crossing in ([-1.2, 0.0, 1.0], [0.0, 0.0, -0.1], [0.2, 0.85, 0.5]):
+        assert caster.room_may_shadow(np.vstack([clear, crossing]), np.eye(4))
 
 
 def test_projector_shadow_on_the_wall_is_as_wide_as_the_baseline_parallax():
