@@ -26,7 +26,7 @@ class ProtocolResult:
     chosen_c: tuple[float, ...]
 
 
-def _folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
+def protocol_folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
     """Fold r holds the r-th item (sorted ids) of every class that has one."""
     per_class = {c: sorted(set(items[labels == c])) for c in np.unique(labels)}
     n_folds = max(len(v) for v in per_class.values())
@@ -38,7 +38,7 @@ def _folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
 
 
 def _choose_c(x: np.ndarray, y: np.ndarray, items: np.ndarray, grid: tuple[float, ...]) -> float:
-    folds = _folds(y, items)
+    folds = protocol_folds(y, items)
     best, best_acc = grid[0], -1.0
     for C in grid:
         correct = total = 0
@@ -53,6 +53,39 @@ def _choose_c(x: np.ndarray, y: np.ndarray, items: np.ndarray, grid: tuple[float
         if acc > best_acc:
             best, best_acc = C, acc
     return best
+
+
+def score_folds(
+    classes: tuple[str, ...],
+    truths: list[np.ndarray],
+    predictions: list[np.ndarray],
+    chosen_c: tuple[float, ...] = (),
+) -> ProtocolResult:
+    """Average per-fold accuracies and pool the row-normalised confusion matrix.
+
+    Parameters
+    ----------
+    truths, predictions : one (S_r,) array of class names per fold.
+    """
+    confusion = np.zeros((len(classes), len(classes)))
+    hits: dict[str, list[float]] = {c: [] for c in classes}
+    overall = []
+    for truth, pred in zip(truths, predictions, strict=True):
+        overall.append(float((pred == truth).mean()))
+        for c in classes:
+            sel = truth == c
+            if sel.any():
+                hits[c].append(float((pred[sel] == c).mean()))
+        for t, p in zip(truth, pred, strict=True):
+            confusion[classes.index(t), classes.index(p)] += 1
+    confusion = confusion / np.maximum(confusion.sum(axis=1, keepdims=True), 1)
+    return ProtocolResult(
+        classes=classes,
+        overall=float(np.mean(overall)),
+        per_class={c: float(np.mean(v)) if v else float("nan") for c, v in hits.items()},
+        confusion=confusion,
+        chosen_c=chosen_c,
+    )
 
 
 def leave_one_garment_out(
@@ -71,28 +104,13 @@ def leave_one_garment_out(
     items : (S,) garment item ids (a configuration belongs to one item).
     classes : class order of the confusion matrix.
     """
-    confusion = np.zeros((len(classes), len(classes)))
-    hits = {c: [] for c in classes}
-    overall = []
-    chosen = []
-    for test in _folds(labels, items):
+    truths, predictions, chosen = [], [], []
+    for test in protocol_folds(labels, items):
         train = ~test
         C = _choose_c(features[train], labels[train], items[train], grid)
         chosen.append(C)
-        pred = linear_svm(C).fit(features[train], labels[train]).predict(features[test])
-        truth = labels[test]
-        overall.append(float((pred == truth).mean()))
-        for c in classes:
-            sel = truth == c
-            if sel.any():
-                hits[c].append(float((pred[sel] == c).mean()))
-        for t, p in zip(truth, pred, strict=True):
-            confusion[classes.index(t), classes.index(p)] += 1
-    confusion = confusion / np.maximum(confusion.sum(axis=1, keepdims=True), 1)
-    return ProtocolResult(
-        classes=classes,
-        overall=float(np.mean(overall)),
-        per_class={c: float(np.mean(v)) if v else float("nan") for c, v in hits.items()},
-        confusion=confusion,
-        chosen_c=tuple(chosen),
-    )
+        predictions.append(
+            linear_svm(C).fit(features[train], labels[train]).predict(features[test])
+        )
+        truths.append(labels[test])
+    return score_folds(classes, truths, predictions, tuple(chosen))

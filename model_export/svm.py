@@ -28,7 +28,14 @@ def linear_svm(C: float) -> Pipeline:
     """Standardised features into a one-vs-rest squared-hinge linear SVM."""
     return make_pipeline(
         StandardScaler(),
-        LinearSVC(C=C, loss="squared_hinge", multi_class="ovr", dual="auto", max_iter=20000),
+        LinearSVC(
+            C=C,
+            loss="squared_hinge",
+            multi_class="ovr",
+            dual="auto",
+            max_iter=20000,
+            random_state=0,
+        ),
     )
 
 

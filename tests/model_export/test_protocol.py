@@ -1,6 +1,6 @@
 import numpy as np
 
-from model_export.protocol import _folds, leave_one_garment_out
+from model_export.protocol import leave_one_garment_out, protocol_folds
 from model_export.svm import fit_svm
 from service.classifier import GarmentClassifier
 
@@ -22,7 +22,7 @@ def _data(separable: bool, seed: int = 0):
 
 def test_each_fold_holds_out_exactly_one_item_per_class():
     _, labels, items = _data(True)
-    folds = _folds(labels, items)
+    folds = protocol_folds(labels, items)
     assert len(folds) == 3
     for test in folds:
         assert sorted(set(labels[test])) == sorted(CLASSES)

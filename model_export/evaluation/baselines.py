@@ -1,0 +1,121 @@
+"""Global features to compare with the learned one, all classified by the same SVM protocol.
+
+- ``ours``: the bundle's ONNX encoder on the service's own sampling and neighbours;
+- ``fpfh``: open3d FPFH histograms of the fused cloud (metres), mean and std pooled, 66-D;
+- ``d2``: the shape distribution D2 (Osada et al. 2002), the histogram of pairwise distances of
+  the unit-ball cloud the network sees, 64-D;
+- ``random_encoder``: the same encoder architecture with seeded random weights, exported to
+  ONNX and run the same way, which says how much the pretraining adds.
+The per-view depth-image CNN is in `model_export.evaluation.depth_cnn`.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from model_export.build_default import set_features
+from service.encoder import OnnxEncoder
+from service.pipeline import Preprocessing, network_input
+
+
+@dataclass(frozen=True)
+class FpfhSettings:
+    """Downsampling and the two search radii of FPFH, metres (garments are about 1 m long)."""
+
+    voxel_size_m: float = 0.02
+    normal_radius_m: float = 0.05
+    feature_radius_m: float = 0.10
+    max_neighbours: int = 50
+
+
+def fpfh_descriptor(points_m: np.ndarray, settings: FpfhSettings = FpfhSettings()) -> np.ndarray:
+    """Mean and standard deviation over points of the 33-bin FPFH histograms.
+
+    Parameters
+    ----------
+    points_m : (M, 3) float32, metres, gravity-aligned gripper frame.
+
+    Returns
+    -------
+    (66,) float32.
+    """
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m.astype(np.float64)))
+    cloud = cloud.voxel_down_sample(settings.voxel_size_m)
+    cloud.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(
+            radius=settings.normal_radius_m, max_nn=settings.max_neighbours
+        )
+    )
+    # Normals of a hanging garment have no inside; orient them away from the wrist axis so
+    # that the histograms do not depend on the arbitrary sign open3d picks.
+    normals = np.asarray(cloud.normals)
+    outward = np.asarray(cloud.points) * np.array([1.0, 1.0, 0.0])
+    flip = np.einsum("ij,ij->i", normals, outward) < 0
+    normals[flip] *= -1.0
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        cloud,
+        o3d.geometry.KDTreeSearchParamHybrid(
+            radius=settings.feature_radius_m, max_nn=2 * settings.max_neighbours
+        ),
+    )
+    histograms = np.asarray(fpfh.data).T  # (points, 33), each histogram sums to 300
+    return np.concatenate([histograms.mean(0), histograms.std(0)]).astype(np.float32)
+
+
+def d2_descriptor(points_m: np.ndarray, preprocessing: Preprocessing, bins: int = 64) -> np.ndarray:
+    """Histogram of all pairwise distances of the network's sampled unit-ball cloud.
+
+    Parameters
+    ----------
+    points_m : (M, 3) float32, metres.
+
+    Returns
+    -------
+    (bins,) float32, a probability histogram over distances 0 to 2 (unit-ball diameters).
+    """
+    sampled, _ = network_input(points_m, preprocessing)
+    diff = sampled[:, None, :] - sampled[None, :, :]
+    dist = np.sqrt((diff**2).sum(-1))[np.triu_indices(len(sampled), k=1)]
+    hist, _ = np.histogram(dist, bins=bins, range=(0.0, 2.0))
+    return (hist / hist.sum()).astype(np.float32)
+
+
+def handcrafted_features(
+    clouds: list[np.ndarray], preprocessing: Preprocessing
+) -> dict[str, np.ndarray]:
+    """``fpfh`` (S, 66) and ``d2`` (S, 64) float32 descriptors of fused clouds."""
+    return {
+        "fpfh": np.stack([fpfh_descriptor(c) for c in clouds]),
+        "d2": np.stack([d2_descriptor(c, preprocessing) for c in clouds]),
+    }
+
+
+def random_encoder_features(
+    clouds: list[np.ndarray], preprocessing: Preprocessing, seed: int, threads: int = 1
+) -> np.ndarray:
+    """(S, 512) float32 features of an untrained encoder (torch seed ``seed``), run as ONNX."""
+    import torch
+
+    from model_export.network import KnnNet, NetworkConfig
+    from model_export.onnx_export import export_encoder
+
+    torch.manual_seed(seed)
+    net = KnnNet(NetworkConfig(k=preprocessing.k)).eval()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = export_encoder(net.encoder, Path(tmp) / "encoder.onnx", preprocessing.n_points,
+                              preprocessing.k)  # fmt: skip
+        encoder = OnnxEncoder(path, threads=threads)
+    return set_features(clouds, encoder, preprocessing)
+
+
+def encoder_features(
+    clouds: list[np.ndarray], encoder: OnnxEncoder, preprocessing: Preprocessing
+) -> np.ndarray:
+    """(S, 512) float32: the bundle's features, exactly as the service computes them."""
+    return set_features(clouds, encoder, preprocessing)

@@ -1,0 +1,47 @@
+"""The settings of one evaluation run: the full paper-scale run and the reduced CI mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from model_export.evaluation.clouds import DEFAULT_CACHE, CaptureSettings
+from model_export.evaluation.depth_cnn import DepthCnnSettings
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """Everything one evaluation run depends on; the CLI only builds this."""
+
+    replicas_root: Path = Path("data/replicas")
+    cache_root: Path = DEFAULT_CACHE
+    reports_dir: Path = Path("reports")
+    bundle_dir: Path = Path("bundles/default")
+    items_per_class: int | None = None
+    configs_per_item: int | None = None
+    capture: CaptureSettings = field(default_factory=CaptureSettings)
+    depth_cnn: DepthCnnSettings = field(default_factory=DepthCnnSettings)
+    transfer_dataset: str = "lowest_point"
+    transfer_configs_per_item: int | None = 5
+    transfer_source: CaptureSettings = CaptureSettings(distance_m=1.2)
+    transfer_target: CaptureSettings = CaptureSettings(width_px=320, height_px=240,
+                                                       distance_m=1.8)  # fmt: skip
+    hang_missing: bool = False
+    workers: int = 2
+    seed: int = 0
+
+
+def reduced_settings() -> EvaluationSettings:
+    """The CI mode: a few items and views at low resolution, a short CNN schedule, and one
+    process (spawning a worker costs more than the few configurations it would take)."""
+    capture = CaptureSettings(views_stride=4, width_px=160, height_px=120)
+    return EvaluationSettings(
+        items_per_class=3,
+        configs_per_item=1,
+        capture=capture,
+        depth_cnn=DepthCnnSettings(epochs=3, train_views_stride=1),
+        transfer_configs_per_item=1,
+        transfer_source=replace(capture, distance_m=1.2),
+        transfer_target=replace(capture, width_px=120, height_px=90, distance_m=1.8),
+        workers=1,
+    )

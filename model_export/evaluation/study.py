@@ -1,0 +1,243 @@
+"""The evaluation as one function: select, fuse, featurise, run the protocols, write the report."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from model_export.evaluation.baselines import (
+    encoder_features,
+    handcrafted_features,
+    random_encoder_features,
+)
+from model_export.evaluation.calibration import calibration_protocol, plot_reliability
+from model_export.evaluation.clouds import CaptureSettings, FusedSet, fuse_all
+from model_export.evaluation.cost import FULL_CONFIGS, CaptureCost, capture_cost, full_run_estimate
+from model_export.evaluation.depth_cnn import depth_cnn_protocol
+from model_export.evaluation.report import (
+    paper_numbers,
+    plot_confusions,
+    result_json,
+    write_json,
+    write_markdown,
+)
+from model_export.evaluation.selection import select_configs, stored_only
+from model_export.evaluation.settings import EvaluationSettings
+from model_export.evaluation.transfer import distances_used, paired, sensor_transfer
+from model_export.garments.hanging import CLASSES
+from model_export.protocol import leave_one_garment_out
+from model_export.replica_store import ReplicaConfig, chunk_tasks, run_tasks
+from model_export.replicas import (
+    DATASETS,
+    MANIFEST_NAME,
+    read_manifest,
+    replica_configs,
+    write_manifest,
+)
+from service.bundle import load_bundle
+
+EVALUATIONS = {
+    "random_grasp": ("random_grasp",),
+    "lowest_point": ("lowest_point",),
+    "mixed": ("lowest_point", "unfolding_point"),
+}
+
+
+def selected(s: EvaluationSettings, dataset: str, per_item: int | None) -> list[ReplicaConfig]:
+    """The configurations of one dataset to evaluate: with ``s.hang_missing`` all those
+    selected (`hang` makes the missing ones), else only the selected ones the store holds."""
+    manifest = s.replicas_root / MANIFEST_NAME
+    if s.hang_missing and not manifest.exists():
+        write_manifest([c for d in DATASETS for c in replica_configs(d)], manifest)
+    if not manifest.exists():
+        raise FileNotFoundError(
+            f"{manifest} does not exist: synthesise the replicas (python -m model_export."
+            "replicas) or pass --hang-missing"
+        )
+    configs = [c for c in read_manifest(manifest) if c.dataset == dataset]
+    if not s.hang_missing:
+        configs = stored_only(configs, s.replicas_root)
+    return select_configs(configs, s.items_per_class, per_item)
+
+
+def hang(s: EvaluationSettings, configs: list[ReplicaConfig]) -> None:
+    """Hang (in one pool) the configurations the store lacks, through the replica store."""
+    unique = list({(c.dataset, c.index): c for c in configs}.values())
+    tasks = chunk_tasks(s.replicas_root, unique)
+    if tasks:
+        run_tasks(s.replicas_root, tasks, s.workers)
+
+
+def features_of(fused: FusedSet, s: EvaluationSettings, encoder, prep) -> tuple[dict, dict]:
+    """Every SVM method's (S, D) features, and the seconds per configuration each took."""
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    out = {"ours": encoder_features(fused.clouds, encoder, prep)}
+    seconds["ours"] = time.perf_counter() - t
+    t = time.perf_counter()
+    out.update(handcrafted_features(fused.clouds, prep))
+    seconds["fpfh+d2"] = time.perf_counter() - t
+    t = time.perf_counter()
+    out["random_encoder"] = random_encoder_features(fused.clouds, prep, s.seed)
+    seconds["random_encoder"] = time.perf_counter() - t
+    n = max(1, len(fused.configs))
+    return out, {k: v / n for k, v in seconds.items()}
+
+
+def _counts(labels: np.ndarray, items: np.ndarray) -> dict[str, Any]:
+    per_class = {c: len(set(items[labels == c])) for c in CLASSES if (labels == c).any()}
+    return {"configurations": int(len(labels)), "items": len(set(items)),
+            "items_per_class": per_class}  # fmt: skip
+
+
+def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
+    """Run everything and write reports/evaluation.{json,md} and the figures."""
+    started = time.perf_counter()
+    bundle = load_bundle(s.bundle_dir, threads=1)
+    prep = bundle.preprocessing
+    configs = [c for d in DATASETS for c in selected(s, d, s.configs_per_item)]
+    transfer_configs = selected(s, s.transfer_dataset, s.transfer_configs_per_item)
+    if s.hang_missing:
+        hang(s, configs + transfer_configs)
+    fused = fuse_all(configs, s.replicas_root, s.capture, prep, s.cache_root, s.workers)
+    features, feature_s = features_of(fused, s, bundle.encoder, prep)
+    datasets = np.array([c.dataset for c in fused.configs])
+    labels, items = fused.labels, fused.items
+
+    results: dict[str, dict] = {}
+    calibrations = {}
+    cnn_cost = []
+    svm_s = 0.0
+    for name, sources in EVALUATIONS.items():
+        idx = np.flatnonzero(np.isin(datasets, sources))
+        y, g = labels[idx], items[idx]
+        classes = tuple(c for c in CLASSES if c in set(y))
+        t_svm = time.perf_counter()
+        results[name] = {m: leave_one_garment_out(f[idx], y, g, classes)
+                         for m, f in features.items()}  # fmt: skip
+        calibrations[name] = calibration_protocol(features["ours"][idx], y, g, classes)
+        svm_s += time.perf_counter() - t_svm
+        cnn = depth_cnn_protocol([fused.view_depth_m[i] for i in idx], y, g, classes, s.depth_cnn)
+        results[name]["depth_cnn"] = cnn.result
+        cnn_cost += list(zip(cnn.train_s_per_fold, cnn.train_views_per_fold, strict=True))
+    order = ["ours", "fpfh", "d2", "random_encoder", "depth_cnn"]
+    results = {n: {m: r[m] for m in order} for n, r in results.items()}
+
+    transfer, transfer_sets = _transfer(s, transfer_configs, bundle.encoder, prep)
+    measured = [(fused, s.capture), *transfer_sets]
+    cost = capture_cost(measured)
+    cnn_s, cnn_views = np.array(cnn_cost).sum(0)
+    cnn_s_per_view_epoch = float(cnn_s / max(1.0, cnn_views * s.depth_cnn.epochs))
+    svm_s_per_config = svm_s / max(1, len(fused.configs))
+    estimate = _estimate(cost, feature_s, cnn_s_per_view_epoch)
+    full = CaptureSettings()
+    figures = {n: plot_confusions(n, r, s.reports_dir / "figures" / f"confusion_{n}.png")
+               for n, r in results.items()}  # fmt: skip
+    figures["reliability"] = plot_reliability(
+        calibrations, s.reports_dir / "figures" / "reliability.png"
+    )
+    report: dict[str, Any] = {
+        "data": "synthetic replicas of the paper's datasets (model_export.replicas); the paper's "
+        "numbers under 'paper' are from real ASUS Xtion data",
+        "command": command,
+        "bundle": {"id": bundle.bundle_id, "encoder_note": _encoder_note(bundle.manifest)},
+        "settings": _settings_json(s),
+        "counts": {
+            n: _counts(labels[np.isin(datasets, src)], items[np.isin(datasets, src)])
+            for n, src in EVALUATIONS.items()
+        },  # fmt: skip
+        **{n: {m: result_json(r) for m, r in res.items()} for n, res in results.items()},
+        "ece": {
+            n: {"ece": round(c.ece, 4), "accuracy": round(c.accuracy, 4), "n": int(len(c.truth))}
+            for n, c in calibrations.items()
+        },  # fmt: skip
+        "sensor_transfer": transfer,
+        "paper": paper_numbers(),
+        "compute": {
+            "workers": s.workers,
+            "total_s": round(time.perf_counter() - started, 1),
+            "per_config_s": {
+                "render_per_view_megapixel": round(cost.render_s_per_view_mpx, 4),
+                "segment_fuse_per_view": round(cost.fuse_s_per_view, 4),
+                "render_fuse_at_full_settings": {
+                    d: round(cost.config_s(v, full), 2) for d, (_, v) in FULL_CONFIGS.items()
+                },
+                "features": {k: round(v, 4) for k, v in feature_s.items()},
+                "svm_protocols": round(svm_s_per_config, 4),
+                "depth_cnn_per_view_epoch": round(cnn_s_per_view_epoch, 5),
+            },
+            "measured_on_configurations": cost.n_measured,
+            "full_settings": f"{full.width_px}x{full.height_px}, all views",
+            "full_run_estimate": estimate,
+        },
+    }
+    write_json(report, s.reports_dir / "evaluation.json")
+    write_markdown(report, results, s.reports_dir / "evaluation.md", figures)
+    return report
+
+
+def _estimate(
+    cost: CaptureCost,
+    feature_s: dict[str, float],
+    cnn_s_per_view_epoch: float,
+) -> dict[str, float]:
+    """Hours of the full run (`EvaluationSettings()` defaults) from this run's measurements."""
+    full = EvaluationSettings()
+    return full_run_estimate(
+        cost,
+        full.capture,
+        feature_s_per_config=sum(feature_s.values()),
+        # Seconds per view and epoch do not depend on the epochs or strides of this run.
+        cnn_s_per_view_epoch=cnn_s_per_view_epoch,
+        cnn_train_views_stride=full.depth_cnn.train_views_stride,
+        cnn_epochs=full.depth_cnn.epochs,
+        transfer=(full.transfer_dataset, full.transfer_configs_per_item or 40,
+                  full.transfer_source, full.transfer_target),
+        workers=full.workers,
+    )  # fmt: skip
+
+
+def _transfer(
+    s: EvaluationSettings, configs: list[ReplicaConfig], encoder, prep
+) -> tuple[dict[str, Any], list]:
+    source = fuse_all(configs, s.replicas_root, s.transfer_source, prep, s.cache_root, s.workers)
+    target = fuse_all(configs, s.replicas_root, s.transfer_target, prep, s.cache_root, s.workers)
+    i, j = paired(source, target)
+    labels, items = source.labels[i], source.items[i]
+    classes = tuple(c for c in CLASSES if c in set(labels))
+    methods = {}
+    for name, fn in (
+        ("ours", lambda cl: encoder_features(cl, encoder, prep)),
+        ("fpfh", lambda cl: handcrafted_features(cl, prep)["fpfh"]),
+    ):
+        r = sensor_transfer(fn([source.clouds[k] for k in i]), fn([target.clouds[k] for k in j]),
+                            labels, items, classes)  # fmt: skip
+        methods[name] = {
+            "source_in_domain": round(r.source_in_domain.overall, 4),
+            "target_in_domain": round(r.target_in_domain.overall, 4),
+            "source_to_target": round(r.source_to_target.overall, 4),
+            "drop": round(r.drop, 4),
+        }
+    out = {
+        "dataset": s.transfer_dataset,
+        "configurations": int(len(i)),
+        "source": distances_used(source, s.transfer_source),
+        "target": distances_used(target, s.transfer_target),
+        "methods": methods,
+    }
+    return out, [(source, s.transfer_source), (target, s.transfer_target)]
+
+
+def _encoder_note(manifest: dict[str, Any]) -> str:
+    enc = manifest.get("provenance", {}).get("encoder", {})
+    return (f"{enc.get('samples_seen', '?')} pretraining samples, "
+            f"{enc.get('epochs_completed', '?')} full epochs")  # fmt: skip
+
+
+def _settings_json(s: EvaluationSettings) -> dict[str, Any]:
+    raw = asdict(s)
+    return {k: str(v) if isinstance(v, Path) else v for k, v in raw.items()}
