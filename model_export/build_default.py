@@ -1,7 +1,8 @@
 """Build a model bundle from a trained encoder checkpoint and a fused garment set.
 
     python -m model_export.build_default --checkpoint runs/pretrain/checkpoint.pt \
-        --garments data/cache/garments_first.npz --out bundles/default
+        --garments data/cache/garments_first.npz data/cache/garments_second.npz \
+        --out bundles/default
 
 Features come from the service's own code path: the exported ONNX encoder run by ONNX Runtime
 on clouds sampled and neighboured by `service.pipeline.network_input`.
@@ -49,14 +50,18 @@ def set_features(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--checkpoint", type=Path, required=True)
-    ap.add_argument("--garments", type=Path, required=True)
+    ap.add_argument("--garments", type=Path, nargs="+", required=True)
     ap.add_argument("--out", type=Path, default=Path("bundles/default"))
     ap.add_argument("--bundle-id", default="default")
     args = ap.parse_args()
 
     prep = Preprocessing()
     net, state = load_encoder(args.checkpoint)
-    configs, clouds = load_set(args.garments)
+    configs, clouds = [], []
+    for path in args.garments:
+        more_configs, more_clouds = load_set(path)
+        configs += more_configs
+        clouds += more_clouds
     with tempfile.TemporaryDirectory() as tmp:
         onnx = export_encoder(net.encoder, Path(tmp) / "encoder.onnx", prep.n_points, prep.k)
         encoder = OnnxEncoder(onnx, threads=2)
@@ -76,8 +81,9 @@ def main() -> None:
                 "val_accuracy": history[-1]["val_accuracy"] if history else None,
             },
             "classifier": {
-                "data": "synthetic hanging garments (model_export.garment_set first batch): "
-                "XPBD cloth, virtual Kinect-class depth sensor, fused by the service pipeline",
+                "data": "synthetic hanging garments (model_export.garment_set): XPBD cloth, "
+                "virtual Kinect-class depth sensor, fused by the service pipeline",
+                "sets": [str(p) for p in args.garments],
                 "configurations": len(configs),
                 "items": len(set(groups)),
                 "per_class": dict(Counter(labels.tolist())),

@@ -64,7 +64,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--pretrained", type=Path, required=True)
     ap.add_argument("--garments-only", type=Path, required=True)
-    ap.add_argument("--eval", type=Path, required=True)
+    ap.add_argument("--eval", type=Path, nargs="+", required=True)
     ap.add_argument("--corpus", type=Path, default=Path("data/corpus/corpus.npz"))
     args = ap.parse_args()
     torch.set_num_threads(2)
@@ -76,7 +76,11 @@ def main() -> None:
         class_names = [str(c) for c in data["class_names"]]
     val_acc, per_class = evaluate(net, va_x, va_y, len(class_names), TrainConfig())
 
-    configs, clouds = load_set(args.eval)
+    configs, clouds = [], []
+    for path in args.eval:
+        more_configs, more_clouds = load_set(path)
+        configs += more_configs
+        clouds += more_clouds
     labels = np.array([c.class_name for c in configs])
     items = np.array([c.item_id for c in configs])
     g_net, g_state = load_encoder(args.garments_only)
@@ -102,7 +106,7 @@ def main() -> None:
         "garment_svm_accuracy": {k: r.overall for k, r in results.items()},
         "garment_svm_per_class": {k: r.per_class for k, r in results.items()},
         "garment_eval_set": {
-            "path": str(args.eval),
+            "paths": [str(p) for p in args.eval],
             "configurations": len(configs),
             "items": len(set(items)),
             "protocol": "leave one garment per class out; C by inner leave-one-out",
@@ -119,7 +123,71 @@ def main() -> None:
         REPORTS / "figures" / "training_curve.png",
         f"pretraining on the shape corpus ({state['samples_seen']} clouds, CPU)",
     )
+    (REPORTS / "pretraining.md").write_text(markdown(summary))
     print(json.dumps(summary["garment_svm_accuracy"], indent=1), val_acc)
+
+
+def markdown(s: dict) -> str:
+    """The human report beside reports/pretraining.json."""
+    acc = s["garment_svm_accuracy"]
+    per = s["garment_svm_per_class"]
+    rows = "\n".join(
+        f"| {name} | {acc[key]:.3f} | "
+        + " | ".join(f"{per[key][c]:.2f}" for c in GARMENT_CLASSES)
+        + " |"
+        for key, name in (
+            ("pretrained", "pretrained on the shape corpus (ours)"),
+            ("random_init", "same network, random weights"),
+            ("garments_only", "same network, pretrained on garment meshes only"),
+        )
+    )
+    val_rows = "\n".join(
+        f"| {c} | {a:.2f} |" for c, a in sorted(s["val_accuracy_per_class"].items())
+    )
+    ev = s["garment_eval_set"]
+    g = s["garments_only_run"]
+    return f"""# Pretraining the k-NN network on our shape corpus
+
+**Synthetic data, CPU budget.** The corpus is ours: {s["families"]} procedural shape families
+and {s["base_mesh_groups"]} groups of real CC0 meshes, {s["classes"]} classes,
+{s["train_shapes"]} training and {s["val_shapes"]} validation shapes of 2,048 points (the
+paper used ShapeNet: 55 classes, >42k meshes). Training follows the paper (Adam, lr 1e-3,
+betas 0.9/0.999, batch 32, cross-entropy, a fresh random 1,024 of the 2,048 points and a random
+rotation about the vertical axis every epoch) with the service's own sampling, normalisation
+and k-NN code, on 2 CPU cores shared with other jobs: **{s["samples_seen"]:,} training clouds
+seen ({s["epochs_completed"]} full epochs, {s["train_seconds"] / 60:.0f} min)**, against the
+paper's 100 epochs on a GPU. Validation accuracy of the exported checkpoint:
+**{s["val_accuracy"]:.3f}** (paper, on ShapeNet: 0.75).
+
+![training curve](figures/training_curve.png)
+
+## Does pretraining help? Linear SVM on synthetic hanging garments
+
+{ev["configurations"]} fused captures of {ev["items"]} unique synthetic garments (random,
+lowest and unfolding grasps; `{", ".join(ev["paths"])}`), features from the service path
+(ONNX Runtime), the paper's protocol: one garment per class held out per iteration, C chosen by
+leave-one-garment-out inside the training items, accuracies averaged over iterations.
+
+| features | overall | {" | ".join(GARMENT_CLASSES)} |
+|---|---|{"---|" * len(GARMENT_CLASSES)}
+{rows}
+
+The garments-only network is the same architecture trained by the same script on 2,048-point
+surface samples of the 1,838 replica garment meshes (items disjoint from the evaluation
+garments), {g["samples_seen"]:,} clouds seen ({g["train_seconds"] / 60:.0f} min, 1 core).
+These are the numbers as measured; with {ev["items"]} garments the spread between rows is
+within a few configurations' worth of noise, so read them as a first indication only.
+
+## Validation accuracy per corpus class
+
+| class | accuracy |
+|---|---|
+{val_rows}
+
+Reproduce: `python -m model_export.pretrain_report --pretrained runs/pretrain/checkpoint.pt
+--garments-only runs/garments_only/checkpoint.pt --eval data/cache/garments_first.npz
+data/cache/garments_second.npz` (after the runs in the README).
+"""
 
 
 if __name__ == "__main__":

@@ -83,30 +83,23 @@ def fuse_crops(
         depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(crop.depth_m, np.float32)))
         K = o3c.Tensor(crop.intrinsics.matrix(), o3c.float64)
         extrinsic = o3c.Tensor(np.linalg.inv(T), o3c.float64)
+        frame = {
+            "depth": depth,
+            "intrinsic": K,
+            "extrinsic": extrinsic,
+            "depth_scale": 1.0,
+            "depth_max": config.depth_max_m,
+            "trunc_voxel_multiplier": trunc_multiplier,
+        }
         try:
-            blocks = grid.compute_unique_block_coordinates(
-                depth=depth,
-                intrinsic=K,
-                extrinsic=extrinsic,
-                depth_scale=1.0,
-                depth_max=config.depth_max_m,
-                trunc_voxel_multiplier=trunc_multiplier,
-            )
+            blocks = grid.compute_unique_block_coordinates(**frame)
         except RuntimeError as exc:
             # open3d aborts on a crop whose few pixels touch no voxel block; such a frame
             # adds nothing to the volume, so it is skipped rather than failing the capture.
             if "No block is touched" not in str(exc):
                 raise
             continue
-        grid.integrate(
-            block_coords=blocks,
-            depth=depth,
-            intrinsic=K,
-            extrinsic=extrinsic,
-            depth_scale=1.0,
-            depth_max=config.depth_max_m,
-            trunc_voxel_multiplier=trunc_multiplier,
-        )
+        grid.integrate(block_coords=blocks, **frame)
         n_integrated += 1
     if n_integrated == 0:
         raise EmptyPointCloud("no frame had a valid depth pixel inside the region.")

@@ -4,23 +4,22 @@ import sys
 from tests.conftest import REPO
 
 
-def test_service_never_imports_torch_or_model_export():
+def _imported_roots(modules: str, roots: tuple[str, ...]) -> list[str]:
+    """Top-level packages among `roots` that importing `modules` pulls in, in a fresh process."""
     code = (
-        "import sys, service.app, service.pipeline, service.__main__;"
-        "bad = [m for m in sys.modules if m.split('.')[0] in ('torch', 'model_export')];"
-        "print(','.join(bad))"
+        f"import sys, {modules};"
+        f"print(','.join(m for m in sys.modules if m.split('.')[0] in {roots!r}))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == ""
+    return [m for m in out.stdout.strip().split(",") if m]
+
+
+def test_service_never_imports_torch_or_model_export():
+    modules = "service.app, service.pipeline, service.__main__"
+    assert _imported_roots(modules, ("torch", "model_export")) == []
 
 
 def test_pipeline_modules_import_nothing_of_the_web_layer():
-    code = (
-        "import sys, service.pipeline, service.bundle;"
-        "bad = [m for m in sys.modules if m.split('.')[0] in ('fastapi', 'starlette', 'uvicorn')];"
-        "print(','.join(bad))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == ""
+    modules = "service.pipeline, service.bundle"
+    assert _imported_roots(modules, ("fastapi", "starlette", "uvicorn")) == []
