@@ -24,6 +24,7 @@ from model_export.garment_set import load_set
 from model_export.network import KnnNet, NetworkConfig
 from model_export.onnx_export import export_encoder
 from model_export.svm import fit_svm
+from model_export.train import TrainConfig, evaluate
 from service.encoder import OnnxEncoder
 from service.pipeline import Preprocessing, cloud_feature
 
@@ -53,10 +54,26 @@ def main() -> None:
     ap.add_argument("--garments", type=Path, nargs="+", required=True)
     ap.add_argument("--out", type=Path, default=Path("bundles/default"))
     ap.add_argument("--bundle-id", default="default")
+    ap.add_argument(
+        "--corpus",
+        type=Path,
+        default=Path("data/corpus/corpus.npz"),
+        help="shape corpus whose validation split scores the exact checkpoint exported",
+    )
     args = ap.parse_args()
 
     prep = Preprocessing()
     net, state = load_encoder(args.checkpoint)
+    with np.load(args.corpus, allow_pickle=False) as data:
+        val = data["is_val"]
+        n_classes = len(data["class_names"])
+        val_accuracy, _ = evaluate(
+            net,
+            data["points"][val],
+            data["labels"][val].astype(np.int64),
+            n_classes,
+            TrainConfig(),
+        )
     configs, clouds = [], []
     for path in args.garments:
         more_configs, more_clouds = load_set(path)
@@ -77,8 +94,9 @@ def main() -> None:
                 "epochs_completed": state["epoch"],
                 "batches_into_current_epoch": state["batch"],
                 "samples_seen": state["samples_seen"],
-                "train_seconds_cpu": round(state["seconds"], 1),
-                "val_accuracy": history[-1]["val_accuracy"] if history else None,
+                "train_seconds_wall": round(state["seconds"], 1),
+                "val_accuracy": val_accuracy,
+                "val_accuracy_at_last_epoch_end": history[-1]["val_accuracy"] if history else None,
             },
             "classifier": {
                 "data": "synthetic hanging garments (model_export.garment_set): XPBD cloth, "
@@ -90,7 +108,7 @@ def main() -> None:
                 "grasp_modes": dict(Counter(c.grasp_mode for c in configs)),
                 "C": fit.C,
                 "cv_accuracy_by_C": {str(k): v for k, v in fit.cv_accuracy.items()},
-                "cv": "leave-one-item-out over all items",
+                "cv": "item-grouped: leave-one-item-out up to 10 items, else 10 grouped folds",
             },
         }
         write_bundle(
