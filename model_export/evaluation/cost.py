@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model_export.evaluation.clouds import CaptureSettings, FusedSet
+from model_export.svm import C_GRID
 
 FULL_CONFIGS = {"random_grasp": (758, 90), "lowest_point": (720, 40), "unfolding_point": (360, 40)}
 # (configurations, protocol folds) of the three evaluations at full size.
@@ -21,7 +22,7 @@ FULL_EVALUATIONS = {"random_grasp": (758, 4), "lowest_point": (720, 6), "mixed":
 SVM_S_PER_SAMPLE_512D = 1.0 / 570
 
 
-def svm_seconds(n_c: int = 7, max_group_folds: int = 10) -> float:
+def svm_seconds(n_c: int = len(C_GRID), max_group_folds: int = 10) -> float:
     """Seconds of the full SVM protocols (ours and the random encoder) and the calibration.
 
     Protocol: per fold, n_c x (folds - 1) inner fits and one final fit; calibration
@@ -73,7 +74,8 @@ def full_run_estimate(
     workers: int,
 ) -> dict[str, float]:
     """Hours the full evaluation takes: rendering and fusion run on ``workers`` processes, the
-    features, the CNN folds and the SVMs (`svm_seconds`) in one.
+    features in one, the CNN folds on all cores and the SVM protocols (`svm_seconds`) shared
+    among ``workers`` processes.
 
     ``transfer`` is (dataset, configurations per item used, source settings, target settings).
     """
@@ -98,7 +100,7 @@ def full_run_estimate(
         "features_h": features_s / 3600,
         "depth_cnn_h": cnn_s / 3600,
         "sensor_transfer_h": transfer_s / 3600,
-        "svm_protocols_h": svm_seconds() / 3600,
+        "svm_protocols_h": svm_seconds() / workers / 3600,
     }
     hours["total_h"] = sum(hours.values())
     return {k: round(v, 2) for k, v in hours.items()}

@@ -201,6 +201,24 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
             out.append(f"| {METHODS[key]} | {_fmt(v['source_in_domain'])} | "
                        f"{_fmt(v['target_in_domain'])} | {_fmt(v['source_to_target'])} | "
                        f"{v['drop']:+.2f} |")  # fmt: skip
+    b = report.get("default_bundle")
+    if b:
+        out += ["", "## The default bundle", "",
+                f"`{b['path']}` keeps the evaluated encoder; its calibrated SVM is fitted on all "
+                f"{b['configurations']} replica configurations of {b['items']} items "
+                f"(C = {b['C']:g} by item-grouped CV, CV accuracy "
+                f"{b['cv_accuracy_by_C'][str(b['C'])]:.2f}). Its `bundle.json` carries this "
+                "run's summary under `provenance.evaluation`."]  # fmt: skip
+        check = b.get("independent_check")
+        if check:
+            names = [n for n in DISPLAY if n in check["per_class"]]
+            out += ["", f"Check on {check['configurations']} captures of {check['items']} "
+                    "garments made with other seeds and another camera framing "
+                    f"({', '.join(f'`{p}`' for p in check['sets'])}), never seen by the SVM:", "",
+                    "| " + " | ".join(DISPLAY[n] for n in names) + " | Overall |",
+                    "|" + "---|" * (len(names) + 1),
+                    "| " + " | ".join(_fmt(check["per_class"][n]) for n in names)
+                    + f" | {_fmt(check['overall'])} |"]  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out) + "\n")
     return path

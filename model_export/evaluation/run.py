@@ -5,10 +5,13 @@
 
 Renders and fuses every (selected) replica configuration (cached under data/cache/fused/),
 computes ours and the baselines under the paper's protocol, the calibration and the sensor
-transfer, and writes reports/evaluation.json, reports/evaluation.md and reports/figures/.
+transfer, and writes reports/evaluation.json, reports/evaluation.md and reports/figures/. The
+full run then rewrites the default bundle: the same encoder, its SVM fitted on every replica
+capture, the evaluation's summary in bundle.json (`model_export.evaluation.default_bundle`).
 ``--reduced`` is the CI mode: 3 items per class, 1 configuration each, every 4th view at
-160x120, a short CNN schedule. ``--hang-missing`` hangs the selected configurations the store
-lacks (through `model_export.replica_store`) instead of leaving them out.
+160x120, a short CNN schedule, no bundle written unless --bundle-out is given.
+``--hang-missing`` hangs the selected configurations the store lacks (through
+`model_export.replica_store`) instead of leaving them out.
 """
 
 from __future__ import annotations
@@ -44,12 +47,17 @@ def parse_settings(argv: list[str]) -> EvaluationSettings:
     ap.add_argument("--transfer-dataset", choices=("random_grasp", "lowest_point"))
     ap.add_argument("--transfer-configs-per-item", type=int)
     ap.add_argument("--transfer-source", help="DISTANCE_M:WxH, default 1.2:640x480")
-    ap.add_argument("--transfer-target", help="DISTANCE_M:WxH, default 1.8:320x240")
+    ap.add_argument("--transfer-target", help="DISTANCE_M:WxH, default 2.4:320x240")
     ap.add_argument("--hang-missing", action="store_true")
     ap.add_argument("--replicas", type=Path)
     ap.add_argument("--cache", type=Path)
     ap.add_argument("--reports", type=Path)
-    ap.add_argument("--bundle", type=Path)
+    ap.add_argument("--bundle", type=Path, help="the bundle whose encoder is evaluated")
+    ap.add_argument(
+        "--bundle-out", type=Path, help="write the evaluated bundle here (full run: --bundle)"
+    )
+    ap.add_argument("--check-sets", type=Path, nargs="*",
+                    help="fused garment sets the written bundle is checked on")  # fmt: skip
     ap.add_argument("--workers", type=int)
     ap.add_argument("--seed", type=int)
     a = ap.parse_args(argv)
@@ -75,9 +83,13 @@ def parse_settings(argv: list[str]) -> EvaluationSettings:
         "cache_root": a.cache,
         "reports_dir": a.reports,
         "bundle_dir": a.bundle,
+        "bundle_out": a.bundle_out,
+        "check_sets": None if a.check_sets is None else tuple(a.check_sets),
         "workers": a.workers,
     }
     s = replace(s, **{k: v for k, v in overrides.items() if v is not None})
+    if a.bundle is not None and a.bundle_out is None and s.bundle_out is not None:
+        s = replace(s, bundle_out=a.bundle)  # the full run rewrites the bundle it evaluated
     source = s.transfer_source if a.transfer_source is None else _sensor(a.transfer_source, 1)
     target = s.transfer_target if a.transfer_target is None else _sensor(a.transfer_target, 1)
     stride = capture.views_stride

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,7 @@ from model_export.evaluation.baselines import (
 from model_export.evaluation.calibration import calibration_protocol, plot_reliability
 from model_export.evaluation.clouds import CaptureSettings, FusedSet, fuse_all
 from model_export.evaluation.cost import FULL_CONFIGS, CaptureCost, capture_cost, full_run_estimate
+from model_export.evaluation.default_bundle import write_default_bundle
 from model_export.evaluation.depth_cnn import depth_cnn_protocol
 from model_export.evaluation.report import (
     paper_numbers,
@@ -88,6 +89,41 @@ def features_of(fused: FusedSet, s: EvaluationSettings, encoder, prep) -> tuple[
     return out, {k: v / n for k, v in seconds.items()}
 
 
+def svm_protocols(
+    features: dict[str, np.ndarray],
+    labels: np.ndarray,
+    items: np.ndarray,
+    datasets: np.ndarray,
+    workers: int,
+) -> tuple[dict[str, dict], dict[str, Any]]:
+    """Every SVM method's protocol result and the calibration of ours, per evaluation.
+
+    The (evaluation, method) runs are independent, so they share ``workers`` processes
+    (liblinear fits on one core each); with one worker they run in this process.
+    """
+    from joblib import Parallel, delayed
+
+    tasks, keys = [], []
+    for name, sources in EVALUATIONS.items():
+        idx = np.flatnonzero(np.isin(datasets, sources))
+        y, g = labels[idx], items[idx]
+        classes = tuple(c for c in CLASSES if c in set(y))
+        for method, f in features.items():
+            tasks.append(delayed(leave_one_garment_out)(f[idx], y, g, classes))
+            keys.append((name, method))
+        tasks.append(delayed(calibration_protocol)(features["ours"][idx], y, g, classes))
+        keys.append((name, "calibration"))
+    done = Parallel(n_jobs=max(1, workers))(tasks)
+    results: dict[str, dict] = {name: {} for name in EVALUATIONS}
+    calibrations: dict[str, Any] = {}
+    for (name, method), out in zip(keys, done, strict=True):
+        if method == "calibration":
+            calibrations[name] = out
+        else:
+            results[name][method] = out
+    return results, calibrations
+
+
 def _counts(labels: np.ndarray, items: np.ndarray) -> dict[str, Any]:
     per_class = {c: len(set(items[labels == c])) for c in CLASSES if (labels == c).any()}
     return {"configurations": int(len(labels)), "items": len(set(items)),
@@ -108,20 +144,17 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
     datasets = np.array([c.dataset for c in fused.configs])
     labels, items = fused.labels, fused.items
 
-    results: dict[str, dict] = {}
-    calibrations = {}
+    t_svm = time.perf_counter()
+    results, calibrations = svm_protocols(features, labels, items, datasets, s.workers)
+    svm_s = time.perf_counter() - t_svm
     cnn_cost = []
-    svm_s = 0.0
+    # The CNN folds run one after another, each on every core.
+    cnn_settings = replace(s.depth_cnn, threads=max(1, s.workers))
     for name, sources in EVALUATIONS.items():
         idx = np.flatnonzero(np.isin(datasets, sources))
         y, g = labels[idx], items[idx]
         classes = tuple(c for c in CLASSES if c in set(y))
-        t_svm = time.perf_counter()
-        results[name] = {m: leave_one_garment_out(f[idx], y, g, classes)
-                         for m, f in features.items()}  # fmt: skip
-        calibrations[name] = calibration_protocol(features["ours"][idx], y, g, classes)
-        svm_s += time.perf_counter() - t_svm
-        cnn = depth_cnn_protocol([fused.view_depth_m[i] for i in idx], y, g, classes, s.depth_cnn)
+        cnn = depth_cnn_protocol([fused.view_depth_m[i] for i in idx], y, g, classes, cnn_settings)
         results[name]["depth_cnn"] = cnn.result
         cnn_cost += list(zip(cnn.train_s_per_fold, cnn.train_views_per_fold, strict=True))
     order = ["ours", "fpfh", "d2", "random_encoder", "depth_cnn"]
@@ -175,6 +208,14 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
             "full_run_estimate": estimate,
         },
     }
+    if s.bundle_out is not None:
+        t_bundle = time.perf_counter()
+        report["default_bundle"] = {
+            "path": str(s.bundle_out),
+            **write_default_bundle(bundle, s.bundle_dir, s.bundle_out, features["ours"], labels,
+                                   items, datasets, bundle_summary(report), s.check_sets),
+            "fit_s": round(time.perf_counter() - t_bundle, 1),
+        }  # fmt: skip
     write_json(report, s.reports_dir / "evaluation.json")
     write_markdown(report, results, s.reports_dir / "evaluation.md", figures)
     return report
@@ -232,6 +273,24 @@ def _transfer(
     return out, [(source, s.transfer_source), (target, s.transfer_target)]
 
 
+def bundle_summary(report: dict[str, Any]) -> dict[str, Any]:
+    """The headline figures of an evaluation report, as the bundle manifest carries them."""
+    return {
+        "report": "reports/evaluation.json",
+        "data": "synthetic replicas; leave-one-garment-out (paper Sec. IV)",
+        "command": report["command"],
+        "overall_accuracy": {
+            n: {m: r["overall"] for m, r in report[n].items()} for n in EVALUATIONS
+        },
+        "ece": {n: v["ece"] for n, v in report["ece"].items()},
+        "sensor_transfer": {
+            "source": report["sensor_transfer"]["source"],
+            "target": report["sensor_transfer"]["target"],
+            "ours": report["sensor_transfer"]["methods"]["ours"],
+        },
+    }
+
+
 def _encoder_note(manifest: dict[str, Any]) -> str:
     enc = manifest.get("provenance", {}).get("encoder", {})
     return (f"{enc.get('samples_seen', '?')} pretraining samples, "
@@ -239,5 +298,11 @@ def _encoder_note(manifest: dict[str, Any]) -> str:
 
 
 def _settings_json(s: EvaluationSettings) -> dict[str, Any]:
-    raw = asdict(s)
-    return {k: str(v) if isinstance(v, Path) else v for k, v in raw.items()}
+    def plain(v: Any) -> Any:
+        if isinstance(v, Path):
+            return str(v)
+        if isinstance(v, tuple | list):
+            return [plain(x) for x in v]
+        return v
+
+    return {k: plain(v) for k, v in asdict(s).items()}

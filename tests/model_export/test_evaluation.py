@@ -19,7 +19,10 @@ REPO = Path(__file__).resolve().parents[2]
 METHODS = ("ours", "fpfh", "d2", "random_encoder", "depth_cnn")
 
 
-def _argv(root: Path, reports: str) -> list[str]:
+CHECK_SET = REPO / "data" / "garment_sets" / "garments_first.npz"
+
+
+def _argv(root: Path, reports: str, *extra: str) -> list[str]:
     return [
         "--reduced",
         "--hang-missing",
@@ -27,14 +30,61 @@ def _argv(root: Path, reports: str) -> list[str]:
         "--cache", str(root / "cache"),
         "--reports", str(root / reports),
         "--bundle", str(REPO / "bundles" / "default"),
+        *extra,
     ]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> tuple[Path, dict]:
-    """One reduced evaluation: 3 items per class hung into a fresh store, 1 configuration each."""
+    """One reduced evaluation: 3 items per class hung into a fresh store, 1 configuration each,
+    writing its evaluated bundle beside the reports."""
     root = tmp_path_factory.mktemp("evaluation")
-    return root, main(_argv(root, "reports"))
+    extra = ("--bundle-out", str(root / "bundle"), "--check-sets", str(CHECK_SET))
+    return root, main(_argv(root, "reports", *extra))
+
+
+@pytest.mark.slow
+def test_the_written_bundle_has_the_evaluated_encoder_and_an_svm_on_every_replica_capture(run):
+    from service.bundle import load_bundle
+    from service.pipeline import cloud_feature
+
+    root, report = run
+    bundle = load_bundle(root / "bundle", threads=1)  # verifies every file's sha256
+    evaluated = REPO / "bundles" / "default"
+    assert (root / "bundle" / "encoder.onnx").read_bytes() == (
+        evaluated / "encoder.onnx"
+    ).read_bytes()
+    provenance = bundle.manifest["provenance"]
+    counts = report["counts"]
+    fitted = provenance["classifier"]
+    assert fitted["configurations"] == (
+        counts["random_grasp"]["configurations"] + counts["mixed"]["configurations"]
+    )
+    assert set(fitted["datasets"]) == {"random_grasp", "lowest_point", "unfolding_point"}
+    assert provenance["evaluation"]["overall_accuracy"] == {
+        d: {m: report[d][m]["overall"] for m in METHODS}
+        for d in ("random_grasp", "lowest_point", "mixed")
+    }
+    assert provenance["evaluation"]["ece"] == {d: v["ece"] for d, v in report["ece"].items()}
+    check = fitted["independent_check"]
+    assert check["configurations"] == 90 and 0.0 <= check["overall"] <= 1.0
+    # The bundle serves: a cloud of the check set gets probabilities over the five classes.
+    from model_export.garment_set import load_set
+
+    _, clouds = load_set(CHECK_SET)
+    p = bundle.classifier.probabilities(
+        cloud_feature(clouds[0], bundle.encoder, bundle.preprocessing)[None]
+    )
+    assert p.shape == (1, 5) and p.sum() == pytest.approx(1.0)
+    assert report["default_bundle"]["C"] == fitted["C"]
+
+
+def test_the_reduced_mode_writes_no_bundle_unless_asked_and_the_full_run_rewrites_its_own():
+    reduced = parse_settings(["--reduced"])
+    assert reduced.bundle_out is None and reduced.check_sets == ()
+    full = parse_settings(["--bundle", "some/bundle"])
+    assert full.bundle_out == Path("some/bundle")
+    assert parse_settings([]).bundle_out == Path("bundles/default")
 
 
 @pytest.mark.slow
@@ -111,6 +161,7 @@ def test_a_second_run_with_the_same_seed_gives_the_same_report(run):
     assert entry.exists()
     for key in ("command", "settings", "compute"):
         first.pop(key), second.pop(key)
+    first = {k: v for k, v in first.items() if k != "default_bundle"}  # only the first wrote one
     assert json.dumps(first, sort_keys=True) == json.dumps(second, sort_keys=True)
 
 
