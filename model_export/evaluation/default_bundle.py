@@ -2,9 +2,13 @@
 
 The encoder is the one the evaluation measured (copied unchanged from the evaluated bundle); the
 classifier is `model_export.svm.fit_svm` (C by item-grouped CV, sigmoid-calibrated) on the
-service features of every fused replica configuration. Optional independent sets (fused clouds
-of garments made with other seeds, `model_export.garment_set`) are classified by the fitted
-bundle as a check that it generalises beyond the items it was fitted on.
+service features of every fused replica configuration plus, optionally, extra fused garment
+sets (`model_export.garment_set`: garments of other seeds, another camera framing, and towels
+held at a corner, which the paper's datasets lack).
+
+Two checks say how the bundle does on garments it never saw: the replica-only SVM classifying
+every extra set, and a cross-check where each extra set in turn is classified by an SVM fitted
+on the replicas and the other extra sets (the shipped SVM is fitted on all of them).
 """
 
 from __future__ import annotations
@@ -22,24 +26,21 @@ from model_export.svm import fit_svm
 from service.bundle import Bundle
 
 
-def independent_check(bundle: Bundle, estimator: Any, sets: tuple[Path, ...]) -> dict[str, Any]:
-    """Accuracy of the fitted classifier on fused garment sets it never saw (0-1)."""
-    configs, clouds = [], []
-    for path in sets:
-        more_configs, more_clouds = load_set(path)
-        configs += more_configs
-        clouds += more_clouds
-    labels = np.array([c.class_name for c in configs])
-    predicted = estimator.predict(encoder_features(clouds, bundle.encoder, bundle.preprocessing))
+def _accuracy(predicted: np.ndarray, labels: np.ndarray, classes: tuple[str, ...]) -> dict:
     per_class = {c: round(float((predicted[labels == c] == c).mean()), 4)
-                 for c in bundle.classes if (labels == c).any()}  # fmt: skip
-    return {
-        "sets": [str(p) for p in sets],
-        "configurations": len(configs),
-        "items": len({c.item_id for c in configs}),
-        "overall": round(float((predicted == labels).mean()), 4),
-        "per_class": per_class,
-    }
+                 for c in classes if (labels == c).any()}  # fmt: skip
+    return {"configurations": int(len(labels)),
+            "overall": round(float((predicted == labels).mean()), 4),
+            "per_class": per_class}  # fmt: skip
+
+
+def extra_set(bundle: Bundle, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """(features, labels, item ids, configs) of one fused garment set, as the service sees it."""
+    configs, clouds = load_set(path)
+    features = encoder_features(clouds, bundle.encoder, bundle.preprocessing)
+    labels = np.array([c.class_name for c in configs])
+    items = np.array([f"{path.stem}:{c.item_id}" for c in configs])
+    return features, labels, items, configs
 
 
 def write_default_bundle(
@@ -51,9 +52,10 @@ def write_default_bundle(
     items: np.ndarray,
     datasets: np.ndarray,
     summary: dict[str, Any],
-    check_sets: tuple[Path, ...] = (),
+    extra_sets: tuple[Path, ...] = (),
 ) -> dict[str, Any]:
-    """Fit the SVM on all given captures and write the bundle; returns its classifier record.
+    """Fit the SVM on the replica captures and the extra sets, write the bundle, and return
+    the classifier's record (data, C, checks).
 
     Parameters
     ----------
@@ -61,20 +63,49 @@ def write_default_bundle(
     labels, items, datasets : (S,) class names, item ids and replica dataset names.
     summary : the evaluation's headline figures, stored under provenance.evaluation.
     """
-    fit = fit_svm(features, labels, items)
+    classes = evaluated.classes
+    sets = [extra_set(evaluated, p) for p in extra_sets]
+    checks: dict[str, Any] = {}
+    if sets:
+        replica_only = fit_svm(features, labels, items).estimator
+        checks["replica_svm_on_extra_sets"] = _accuracy(
+            replica_only.predict(np.concatenate([s[0] for s in sets])),
+            np.concatenate([s[1] for s in sets]),
+            classes,
+        )
+        held_out = {}
+        for i, (path, (x, y, _, _)) in enumerate(zip(extra_sets, sets, strict=True)):
+            others = [s for j, s in enumerate(sets) if j != i]
+            fit = fit_svm(np.concatenate([features, *(s[0] for s in others)]),
+                          np.concatenate([labels, *(s[1] for s in others)]),
+                          np.concatenate([items, *(s[2] for s in others)]))  # fmt: skip
+            held_out[str(path)] = _accuracy(fit.estimator.predict(x), y, classes)
+        checks["cross_check_each_extra_set_held_out"] = held_out
+        checks["cross_check_mean_overall"] = round(
+            float(np.mean([v["overall"] for v in held_out.values()])), 4
+        )
+    all_labels = np.concatenate([labels, *(s[1] for s in sets)])
+    fit = fit_svm(np.concatenate([features, *(s[0] for s in sets)]), all_labels,
+                  np.concatenate([items, *(s[2] for s in sets)]))  # fmt: skip
+    grasp_modes = Counter(c.grasp_mode for s in sets for c in s[3])
     classifier: dict[str, Any] = {
-        "data": "synthetic replicas of the paper's datasets (model_export.replicas): XPBD cloth, "
-        "virtual Kinect-class depth sensor, fused by the service pipeline",
-        "configurations": int(len(labels)),
-        "items": len(set(items.tolist())),
-        "per_class": dict(Counter(labels.tolist())),
-        "datasets": dict(Counter(datasets.tolist())),
+        "data": "synthetic: every replica capture of the paper's datasets (model_export."
+        "replicas) plus the extra garment sets (model_export.garment_set); XPBD cloth, virtual "
+        "Kinect-class depth sensor, fused by the service pipeline",
+        "configurations": int(len(all_labels)),
+        "items": len(set(items.tolist())) + sum(len(set(s[2].tolist())) for s in sets),
+        "per_class": dict(Counter(all_labels.tolist())),
+        "replica_datasets": dict(Counter(datasets.tolist())),
+        "extra_sets": {
+            str(p): {"configurations": int(len(s[1])), "items": len(set(s[2].tolist()))}
+            for p, s in zip(extra_sets, sets, strict=True)
+        },
+        "extra_sets_grasp_modes": dict(grasp_modes),
         "C": fit.C,
         "cv_accuracy_by_C": {str(k): round(v, 4) for k, v in fit.cv_accuracy.items()},
         "cv": "item-grouped: leave-one-item-out up to 10 items, else 10 grouped folds",
+        "checks": checks,
     }
-    if check_sets:
-        classifier["independent_check"] = independent_check(evaluated, fit.estimator, check_sets)
     provenance = {
         "encoder": evaluated.manifest.get("provenance", {}).get("encoder", {}),
         "classifier": classifier,
@@ -82,5 +113,5 @@ def write_default_bundle(
     }
     write_bundle(out_dir, evaluated_dir / "encoder.onnx", fit.estimator,
                  evaluated.preprocessing, provenance, evaluated.bundle_id,
-                 evaluated.classes)  # fmt: skip
+                 classes)  # fmt: skip
     return classifier

@@ -146,6 +146,8 @@ def plot_confusions(dataset: str, methods: dict[str, ProtocolResult], path: Path
 def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: dict) -> Path:
     """reports/evaluation.md: what was measured on what, the tables and the pictures."""
     s = report["settings"]
+    c = report["compute"]
+    stages = ", ".join(f"{k.replace('_', ' ')} {v:.0f} s" for k, v in c["stages_s"].items())
     out = [
         "# Evaluation on the synthetic replicas (Stria & Hlavac, IROS 2018, Sec. IV)",
         "",
@@ -164,9 +166,11 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         f"{s['configs_per_item'] or 'all'}. Encoder: bundle `{report['bundle']['id']}` "
         f"({report['bundle']['encoder_note']}).",
         "",
-        f"Compute: {report['compute']['workers']} worker process(es) on a shared 2-core CPU; "
-        f"this run took {report['compute']['total_s']:.0f} s; measured cost per configuration "
-        f"and the estimate for the full replicas are in `evaluation.json` under `compute`.",
+        f"Compute: {c['workers']} worker process(es) on a 2-core CPU; this run took "
+        f"{c['total_s']:.0f} s ({stages}), rendering {c['configurations_rendered_this_run']} "
+        f"configurations and taking {c['configurations_from_cache']} from the cache of fused "
+        "clouds; measured cost per configuration and the estimate for the full replicas are in "
+        "`evaluation.json` under `compute`.",
     ]
     for dataset, methods in results.items():
         counts = report["counts"][dataset]
@@ -203,25 +207,40 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
                        f"{v['drop']:+.2f} |")  # fmt: skip
     b = report.get("default_bundle")
     if b:
-        out += ["", "## The default bundle", "",
-                f"`{b['path']}` keeps the evaluated encoder; its calibrated SVM is fitted on all "
-                f"{b['configurations']} replica configurations of {b['items']} items "
-                f"(C = {b['C']:g} by item-grouped CV, CV accuracy "
-                f"{b['cv_accuracy_by_C'][str(b['C'])]:.2f}). Its `bundle.json` carries this "
-                "run's summary under `provenance.evaluation`."]  # fmt: skip
-        check = b.get("independent_check")
-        if check:
-            names = [n for n in DISPLAY if n in check["per_class"]]
-            out += ["", f"Check on {check['configurations']} captures of {check['items']} "
-                    "garments made with other seeds and another camera framing "
-                    f"({', '.join(f'`{p}`' for p in check['sets'])}), never seen by the SVM:", "",
-                    "| " + " | ".join(DISPLAY[n] for n in names) + " | Overall |",
-                    "|" + "---|" * (len(names) + 1),
-                    "| " + " | ".join(_fmt(check["per_class"][n]) for n in names)
-                    + f" | {_fmt(check['overall'])} |"]  # fmt: skip
+        out += ["", "## The default bundle", "", _bundle_text(b)]
+        checks = b["checks"]
+        if checks:
+            out += ["", "Garments the SVM never saw (extra sets: other seeds, another camera "
+                    "framing, every class under random, lowest-point and unfolding grasps):", "",
+                    _check_table(checks, b["extra_sets"])]  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out) + "\n")
     return path
+
+
+def _bundle_text(b: dict[str, Any]) -> str:
+    extra = ", ".join(f"`{p}` ({v['configurations']})" for p, v in b["extra_sets"].items())
+    return (
+        f"`{b['path']}` keeps the evaluated encoder; its calibrated SVM is fitted on all "
+        f"{sum(b['replica_datasets'].values())} replica "
+        f"configurations{' and the extra sets ' + extra if extra else ''}: "
+        f"{b['configurations']} captures of {b['items']} items, C = {b['C']:g} by "
+        f"item-grouped CV (CV accuracy {b['cv_accuracy_by_C'][str(b['C'])]:.2f}). Its "
+        "`bundle.json` carries this run's summary under `provenance.evaluation`."
+    )
+
+
+def _check_table(checks: dict[str, Any], extra_sets: dict[str, Any]) -> str:
+    rows = [("SVM on the replicas only, all extra sets", checks["replica_svm_on_extra_sets"])]
+    rows += [(f"SVM on the replicas and the other extra sets, `{p}` held out", v)
+             for p, v in checks["cross_check_each_extra_set_held_out"].items()]  # fmt: skip
+    names = [n for n in DISPLAY if n in rows[0][1]["per_class"]]
+    lines = ["| Fitted on, tested on | " + " | ".join(DISPLAY[n] for n in names)
+             + " | Overall |", "|---|" + "---|" * (len(names) + 1)]  # fmt: skip
+    for title, v in rows:
+        cells = [_fmt(v["per_class"].get(n)) for n in names] + [_fmt(v["overall"])]
+        lines.append(f"| {title} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def write_json(report: dict[str, Any], path: Path) -> Path:

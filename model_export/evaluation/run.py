@@ -7,7 +7,8 @@ Renders and fuses every (selected) replica configuration (cached under data/cach
 computes ours and the baselines under the paper's protocol, the calibration and the sensor
 transfer, and writes reports/evaluation.json, reports/evaluation.md and reports/figures/. The
 full run then rewrites the default bundle: the same encoder, its SVM fitted on every replica
-capture, the evaluation's summary in bundle.json (`model_export.evaluation.default_bundle`).
+capture and the extra garment sets, the evaluation's summary in bundle.json
+(`model_export.evaluation.default_bundle`).
 ``--reduced`` is the CI mode: 3 items per class, 1 configuration each, every 4th view at
 160x120, a short CNN schedule, no bundle written unless --bundle-out is given.
 ``--hang-missing`` hangs the selected configurations the store lacks (through
@@ -56,8 +57,9 @@ def parse_settings(argv: list[str]) -> EvaluationSettings:
     ap.add_argument(
         "--bundle-out", type=Path, help="write the evaluated bundle here (full run: --bundle)"
     )
-    ap.add_argument("--check-sets", type=Path, nargs="*",
-                    help="fused garment sets the written bundle is checked on")  # fmt: skip
+    ap.add_argument(
+        "--extra-sets", type=Path, nargs="*", help="fused garment sets the bundle's SVM adds"
+    )
     ap.add_argument("--workers", type=int)
     ap.add_argument("--seed", type=int)
     a = ap.parse_args(argv)
@@ -84,7 +86,7 @@ def parse_settings(argv: list[str]) -> EvaluationSettings:
         "reports_dir": a.reports,
         "bundle_dir": a.bundle,
         "bundle_out": a.bundle_out,
-        "check_sets": None if a.check_sets is None else tuple(a.check_sets),
+        "extra_sets": None if a.extra_sets is None else tuple(a.extra_sets),
         "workers": a.workers,
     }
     s = replace(s, **{k: v for k, v in overrides.items() if v is not None})

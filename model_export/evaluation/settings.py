@@ -20,8 +20,9 @@ class EvaluationSettings:
     # Where the evaluated bundle (same encoder, SVM fitted on every replica capture) is written;
     # None writes none. The full run rewrites the default bundle in place.
     bundle_out: Path | None = Path("bundles/default")
-    # Fused garment sets of other seeds that the written bundle is checked on.
-    check_sets: tuple[Path, ...] = (
+    # Fused garment sets of other seeds (towels held at a corner too, which the replicas lack)
+    # that the written bundle's SVM is also fitted on, and cross-checked on.
+    extra_sets: tuple[Path, ...] = (
         Path("data/garment_sets/garments_first.npz"),
         Path("data/garment_sets/garments_second.npz"),
     )
@@ -56,5 +57,5 @@ def reduced_settings() -> EvaluationSettings:
         transfer_target=replace(capture, width_px=120, height_px=90, distance_m=2.4),
         workers=1,
         bundle_out=None,
-        check_sets=(),
+        extra_sets=(),
     )

@@ -16,6 +16,7 @@ from model_export.evaluation.baselines import (
 )
 from model_export.evaluation.calibration import calibration_protocol, plot_reliability
 from model_export.evaluation.clouds import CaptureSettings, FusedSet, fuse_all
+from model_export.evaluation.clouds import _entry_path as cache_entry
 from model_export.evaluation.cost import FULL_CONFIGS, CaptureCost, capture_cost, full_run_estimate
 from model_export.evaluation.default_bundle import write_default_bundle
 from model_export.evaluation.depth_cnn import depth_cnn_protocol
@@ -139,14 +140,26 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
     transfer_configs = selected(s, s.transfer_dataset, s.transfer_configs_per_item)
     if s.hang_missing:
         hang(s, configs + transfer_configs)
+    stages: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal clock
+        stages[stage] = round(time.perf_counter() - clock, 1)
+        clock = time.perf_counter()
+
+    cache_dir = s.cache_root / s.capture.tag(prep)
+    rendered = sum(not cache_entry(cache_dir, c).exists() for c in configs)
     fused = fuse_all(configs, s.replicas_root, s.capture, prep, s.cache_root, s.workers)
+    lap("render_and_fuse")
     features, feature_s = features_of(fused, s, bundle.encoder, prep)
+    lap("features")
     datasets = np.array([c.dataset for c in fused.configs])
     labels, items = fused.labels, fused.items
 
-    t_svm = time.perf_counter()
     results, calibrations = svm_protocols(features, labels, items, datasets, s.workers)
-    svm_s = time.perf_counter() - t_svm
+    lap("svm_protocols_and_calibration")
+    svm_s = stages["svm_protocols_and_calibration"]
     cnn_cost = []
     # The CNN folds run one after another, each on every core.
     cnn_settings = replace(s.depth_cnn, threads=max(1, s.workers))
@@ -159,8 +172,10 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         cnn_cost += list(zip(cnn.train_s_per_fold, cnn.train_views_per_fold, strict=True))
     order = ["ours", "fpfh", "d2", "random_encoder", "depth_cnn"]
     results = {n: {m: r[m] for m in order} for n, r in results.items()}
+    lap("depth_cnn")
 
     transfer, transfer_sets = _transfer(s, transfer_configs, bundle.encoder, prep)
+    lap("sensor_transfer")
     measured = [(fused, s.capture), *transfer_sets]
     cost = capture_cost(measured)
     cnn_s, cnn_views = np.array(cnn_cost).sum(0)
@@ -193,6 +208,9 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         "compute": {
             "workers": s.workers,
             "total_s": round(time.perf_counter() - started, 1),
+            "stages_s": stages,
+            "configurations_rendered_this_run": int(rendered),
+            "configurations_from_cache": int(len(configs) - rendered),
             "per_config_s": {
                 "render_per_view_megapixel": round(cost.render_s_per_view_mpx, 4),
                 "segment_fuse_per_view": round(cost.fuse_s_per_view, 4),
@@ -213,9 +231,11 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         report["default_bundle"] = {
             "path": str(s.bundle_out),
             **write_default_bundle(bundle, s.bundle_dir, s.bundle_out, features["ours"], labels,
-                                   items, datasets, bundle_summary(report), s.check_sets),
+                                   items, datasets, bundle_summary(report), s.extra_sets),
             "fit_s": round(time.perf_counter() - t_bundle, 1),
         }  # fmt: skip
+        lap("default_bundle")
+    report["compute"]["total_s"] = round(time.perf_counter() - started, 1)
     write_json(report, s.reports_dir / "evaluation.json")
     write_markdown(report, results, s.reports_dir / "evaluation.md", figures)
     return report

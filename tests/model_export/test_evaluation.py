@@ -39,12 +39,12 @@ def run(tmp_path_factory) -> tuple[Path, dict]:
     """One reduced evaluation: 3 items per class hung into a fresh store, 1 configuration each,
     writing its evaluated bundle beside the reports."""
     root = tmp_path_factory.mktemp("evaluation")
-    extra = ("--bundle-out", str(root / "bundle"), "--check-sets", str(CHECK_SET))
+    extra = ("--bundle-out", str(root / "bundle"), "--extra-sets", str(CHECK_SET))
     return root, main(_argv(root, "reports", *extra))
 
 
 @pytest.mark.slow
-def test_the_written_bundle_has_the_evaluated_encoder_and_an_svm_on_every_replica_capture(run):
+def test_the_written_bundle_has_the_evaluated_encoder_and_an_svm_on_every_capture(run):
     from service.bundle import load_bundle
     from service.pipeline import cloud_feature
 
@@ -57,17 +57,20 @@ def test_the_written_bundle_has_the_evaluated_encoder_and_an_svm_on_every_replic
     provenance = bundle.manifest["provenance"]
     counts = report["counts"]
     fitted = provenance["classifier"]
-    assert fitted["configurations"] == (
-        counts["random_grasp"]["configurations"] + counts["mixed"]["configurations"]
-    )
-    assert set(fitted["datasets"]) == {"random_grasp", "lowest_point", "unfolding_point"}
+    replica_captures = counts["random_grasp"]["configurations"] + counts["mixed"]["configurations"]
+    assert sum(fitted["replica_datasets"].values()) == replica_captures
+    assert fitted["configurations"] == replica_captures + 90  # and the extra set's 90 captures
+    assert set(fitted["replica_datasets"]) == {"random_grasp", "lowest_point", "unfolding_point"}
     assert provenance["evaluation"]["overall_accuracy"] == {
         d: {m: report[d][m]["overall"] for m in METHODS}
         for d in ("random_grasp", "lowest_point", "mixed")
     }
     assert provenance["evaluation"]["ece"] == {d: v["ece"] for d, v in report["ece"].items()}
-    check = fitted["independent_check"]
+    check = fitted["checks"]["replica_svm_on_extra_sets"]
     assert check["configurations"] == 90 and 0.0 <= check["overall"] <= 1.0
+    # With one extra set, holding it out leaves the replicas only: the two checks agree.
+    (held_out,) = fitted["checks"]["cross_check_each_extra_set_held_out"].values()
+    assert held_out == check
     # The bundle serves: a cloud of the check set gets probabilities over the five classes.
     from model_export.garment_set import load_set
 
@@ -81,7 +84,7 @@ def test_the_written_bundle_has_the_evaluated_encoder_and_an_svm_on_every_replic
 
 def test_the_reduced_mode_writes_no_bundle_unless_asked_and_the_full_run_rewrites_its_own():
     reduced = parse_settings(["--reduced"])
-    assert reduced.bundle_out is None and reduced.check_sets == ()
+    assert reduced.bundle_out is None and reduced.extra_sets == ()
     full = parse_settings(["--bundle", "some/bundle"])
     assert full.bundle_out == Path("some/bundle")
     assert parse_settings([]).bundle_out == Path("bundles/default")
