@@ -16,10 +16,11 @@ from model_export.svm import C_GRID
 FULL_CONFIGS = {"random_grasp": (758, 90), "lowest_point": (720, 40), "unfolding_point": (360, 40)}
 # (configurations, protocol folds) of the three evaluations at full size.
 FULL_EVALUATIONS = {"random_grasp": (758, 4), "lowest_point": (720, 6), "mixed": (1080, 6)}
-# One LinearSVC fit on 512-D features costs about 1 s per 570 samples averaged over C_GRID
-# (measured on this 2-core machine with non-separable random features, the slow case; C = 1
-# alone takes 4 s). A reduced run's tiny fits say nothing about that, so it is modelled.
-SVM_S_PER_SAMPLE_512D = 1.0 / 570
+# One LinearSVC fit on 512-D features costs about 1 s per 4,560 samples averaged over C_GRID: the
+# full run of 2026-12-13 spent 190 s on 2 workers on every SVM protocol and calibration, which
+# this model counts as 1.73 M sample-fits (the first guess, 1 s per 570 from non-separable
+# random features, overestimated 8x). A reduced run's tiny fits say nothing about it.
+SVM_S_PER_SAMPLE_512D = 1.0 / 4560
 
 
 def svm_seconds(n_c: int = len(C_GRID), max_group_folds: int = 10) -> float:

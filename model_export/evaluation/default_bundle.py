@@ -3,7 +3,7 @@
 The encoder is the one the evaluation measured (copied unchanged from the evaluated bundle); the
 classifier is `model_export.svm.fit_svm` (C by item-grouped CV, sigmoid-calibrated) on the
 service features of every fused replica configuration plus, optionally, extra fused garment
-sets (`model_export.garment_set`: garments of other seeds, another camera framing, and towels
+sets (`model_export.garment_set`: garments of other seeds, 36 views a turn, and towels
 held at a corner, which the paper's datasets lack).
 
 Two checks say how the bundle does on garments it never saw: the replica-only SVM classifying

@@ -210,8 +210,8 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         out += ["", "## The default bundle", "", _bundle_text(b)]
         checks = b["checks"]
         if checks:
-            out += ["", "Garments the SVM never saw (extra sets: other seeds, another camera "
-                    "framing, every class under random, lowest-point and unfolding grasps):", "",
+            out += ["", "Garments the SVM never saw (extra sets: other seeds, 36 views a turn, "
+                    "every class under random, lowest-point and unfolding grasps):", "",
                     _check_table(checks, b["extra_sets"])]  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out) + "\n")
