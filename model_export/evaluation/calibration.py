@@ -116,7 +116,7 @@ def plot_reliability(calibrations: dict[str, Calibration], path: Path) -> Path:
                edgecolor="black", label="accuracy")  # fmt: skip
         ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")
         ax.plot(cal.bin_confidence[filled], cal.bin_accuracy[filled], "o", color="tab:red",
-                label="mean confidence")  # fmt: skip
+                label="(mean confidence, accuracy)")  # fmt: skip
         ax.set(xlim=(0, 1), ylim=(0, 1), xlabel="top-class probability", ylabel="accuracy",
                title=f"{name}: ECE {cal.ece:.3f} (n={len(cal.truth)})")  # fmt: skip
         ax.legend(loc="upper left", fontsize=7)

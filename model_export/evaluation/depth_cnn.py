@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 from torch import nn
+from tqdm import tqdm
 
 from model_export.protocol import ProtocolResult, protocol_folds, score_folds
 
@@ -151,7 +152,8 @@ def depth_cnn_protocol(
     torch.set_num_threads(settings.threads)
     index = np.array([classes.index(c) for c in labels])
     truths, preds, seconds, counts = [], [], [], []
-    for fold, test in enumerate(protocol_folds(labels, items)):
+    folds = protocol_folds(labels, items)
+    for fold, test in enumerate(tqdm(folds, desc="depth CNN folds", unit="fold", leave=False)):
         train = np.flatnonzero(~test)
         fold_settings = replace(settings, seed=settings.seed + fold)
         started = time.perf_counter()

@@ -147,6 +147,7 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         nonlocal clock
         stages[stage] = round(time.perf_counter() - clock, 1)
         clock = time.perf_counter()
+        print(f"{stage.replace('_', ' ')}: {stages[stage]:.0f} s", flush=True)
 
     cache_dir = s.cache_root / s.capture.tag(prep)
     rendered = sum(not cache_entry(cache_dir, c).exists() for c in configs)
