@@ -2,8 +2,16 @@
 
 In iteration r the r-th item of every class is held out, a linear SVM is fitted on the other
 items with C chosen by the same leave-one-item-per-class-out cross-validation run inside the
-training items only, and the held-out configurations are classified. Results are averaged over
-as many iterations as there are items per class.
+training items only, and the held-out configurations are classified. There are as many
+iterations as items in the largest class, and every configuration is held out exactly once.
+
+Accuracies are pooled over the held-out configurations of all iterations (every configuration
+counts once): where classes have unequal item counts (the random-grasp set has four T-shirts
+and three of everything else), the last iteration holds out a T-shirt only, and a plain mean of
+per-iteration accuracies would give those few configurations a quarter of the weight. The
+paper's figures agree with pooling: its Table I per-class accuracies weighted by the class sizes
+give its overall 0.82, while their plain mean is 0.75. The per-iteration mean is kept as
+``fold_mean``.
 """
 
 from __future__ import annotations
@@ -17,13 +25,16 @@ from model_export.svm import C_GRID, linear_svm
 
 @dataclass(frozen=True)
 class ProtocolResult:
-    """Accuracies (0-1) and the confusion matrix (rows true, columns predicted, row-normalised)."""
+    """Accuracies (0-1) pooled over every held-out configuration, the row-normalised confusion
+    matrix (rows true, columns predicted; its diagonal is ``per_class``), the C chosen in each
+    iteration and the plain mean of the per-iteration accuracies."""
 
     classes: tuple[str, ...]
     overall: float
     per_class: dict[str, float]
     confusion: np.ndarray
     chosen_c: tuple[float, ...]
+    fold_mean: float
 
 
 def protocol_folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
@@ -61,30 +72,28 @@ def score_folds(
     predictions: list[np.ndarray],
     chosen_c: tuple[float, ...] = (),
 ) -> ProtocolResult:
-    """Average per-fold accuracies and pool the row-normalised confusion matrix.
+    """Pool the held-out predictions of every fold into accuracies and a confusion matrix.
 
     Parameters
     ----------
     truths, predictions : one (S_r,) array of class names per fold.
     """
-    confusion = np.zeros((len(classes), len(classes)))
-    hits: dict[str, list[float]] = {c: [] for c in classes}
-    overall = []
-    for truth, pred in zip(truths, predictions, strict=True):
-        overall.append(float((pred == truth).mean()))
-        for c in classes:
-            sel = truth == c
-            if sel.any():
-                hits[c].append(float((pred[sel] == c).mean()))
-        for t, p in zip(truth, pred, strict=True):
-            confusion[classes.index(t), classes.index(p)] += 1
-    confusion = confusion / np.maximum(confusion.sum(axis=1, keepdims=True), 1)
+    truth, pred = np.concatenate(truths), np.concatenate(predictions)
+    counts = np.zeros((len(classes), len(classes)))
+    for t, p in zip(truth, pred, strict=True):
+        counts[classes.index(t), classes.index(p)] += 1
+    per_row = counts.sum(axis=1)
+    confusion = counts / np.maximum(per_row[:, None], 1)
+    per_class = {c: float(confusion[i, i]) if per_row[i] else float("nan")
+                 for i, c in enumerate(classes)}  # fmt: skip
+    fold_mean = float(np.mean([(p == t).mean() for t, p in zip(truths, predictions, strict=True)]))
     return ProtocolResult(
         classes=classes,
-        overall=float(np.mean(overall)),
-        per_class={c: float(np.mean(v)) if v else float("nan") for c, v in hits.items()},
+        overall=float((pred == truth).mean()),
+        per_class=per_class,
         confusion=confusion,
         chosen_c=chosen_c,
+        fold_mean=fold_mean,
     )
 
 

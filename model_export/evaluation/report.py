@@ -73,6 +73,7 @@ def result_json(result: ProtocolResult) -> dict[str, Any]:
     """overall and per_class (0-1), the row-normalised confusion and the C per fold."""
     return {
         "overall": _clean(result.overall),
+        "overall_fold_mean": _clean(result.fold_mean),
         "per_class": {c: _clean(v) for c, v in result.per_class.items()},
         "classes": list(result.classes),
         "confusion": [[round(float(v), 4) for v in row] for row in result.confusion],
@@ -159,7 +160,9 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         "are not comparable as a benchmark, only as a sanity check of the method's behaviour.",
         "",
         f"Run: `{report['command']}`. Protocol: leave one garment per class out, C by inner "
-        "leave-one-out (`model_export.protocol`). Capture settings: "
+        "leave-one-out (`model_export.protocol`); accuracies pooled over every held-out "
+        "configuration (`overall_fold_mean` in the JSON is the plain mean over iterations). "
+        "Capture settings: "
         f"{s['capture']['width_px']}x{s['capture']['height_px']} px, every "
         f"{s['capture']['views_stride']}-th view; items per class "
         f"{s['items_per_class'] or 'all'}, configurations per item "
@@ -186,7 +189,10 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
                     confusion_table(ours.confusion, ours.classes, OURS)]  # fmt: skip
         out += ["", f"![{dataset} confusion](figures/{figures[dataset].name})"]
     out += ["", "## Calibration of the SVM probabilities (ours)", "",
-            "| Dataset | ECE | accuracy of argmax |", "|---|---|---|"]  # fmt: skip
+            "The shipped classifier (`model_export.svm.fit_svm`: C by its own item-grouped CV, "
+            "sigmoid-calibrated LinearSVC) fitted on each fold's training items; its argmax "
+            "accuracy differs a little from the protocol's plain LinearSVC in the tables above.",
+            "", "| Dataset | ECE | accuracy of argmax |", "|---|---|---|"]  # fmt: skip
     out += [f"| {d} | {v['ece']:.3f} | {v['accuracy']:.2f} |" for d, v in report["ece"].items()]
     out += ["", f"![reliability](figures/{figures['reliability'].name})"]
     t = report.get("sensor_transfer")
@@ -198,7 +204,12 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
                 f"{src['actual_distance_m_max']:.2f} m (pushed back in "
                 f"{100 * src['pushed_back_fraction']:.0f}% of captures so the garment fits). "
                 f"Target: {tgt['resolution']}, requested {tgt['requested_distance_m']:.2f} m, "
-                f"used {tgt['actual_distance_m_min']:.2f}-{tgt['actual_distance_m_max']:.2f} m.",
+                f"used {tgt['actual_distance_m_min']:.2f}-{tgt['actual_distance_m_max']:.2f} m. "
+                f"Mean distances {src['actual_distance_m_mean']:.2f} m and "
+                f"{tgt['actual_distance_m_mean']:.2f} m; where the source camera was pushed "
+                f"back the two ranges overlap. {t['configurations']} configurations: one "
+                f"configuration is {1 / max(1, t['configurations']):.3f} of accuracy, so small "
+                "drops are within noise.",
                 "", "| Method | source->source | target->target | source->target | drop |",
                 "|---|---|---|---|---|"]  # fmt: skip
         for key, v in t["methods"].items():

@@ -11,9 +11,8 @@ import pytest
 from model_export.evaluation.calibration import expected_calibration_error
 from model_export.evaluation.run import main, parse_settings
 from model_export.evaluation.selection import select_configs
-from model_export.protocol import leave_one_garment_out, score_folds
+from model_export.protocol import score_folds
 from model_export.replicas import replica_configs
-from model_export.svm import linear_svm
 
 REPO = Path(__file__).resolve().parents[2]
 METHODS = ("ours", "fpfh", "d2", "random_encoder", "depth_cnn")
@@ -168,24 +167,17 @@ def test_a_second_run_with_the_same_seed_gives_the_same_report(run):
     assert json.dumps(first, sort_keys=True) == json.dumps(second, sort_keys=True)
 
 
-def test_fold_scores_match_the_protocol_on_its_own_predictions():
-    rng = np.random.default_rng(3)
-    classes = ("pants", "shirt", "towel")
-    labels = np.repeat(np.array(classes), 8)
-    items = np.array([f"{c}-{i // 2}" for i, c in enumerate(labels)])
-    features = rng.normal(size=(len(labels), 6)) + np.repeat(np.eye(3, 6), 8, axis=0)
-    reference = leave_one_garment_out(features, labels, items, classes, grid=(0.1,))
-    truths, preds = [], []
-    from model_export.protocol import protocol_folds
-
-    for test in protocol_folds(labels, items):
-        model = linear_svm(0.1).fit(features[~test], labels[~test])
-        truths.append(labels[test])
-        preds.append(model.predict(features[test]))
-    ours = score_folds(classes, truths, preds, reference.chosen_c)
-    assert ours.overall == pytest.approx(reference.overall)
-    assert ours.per_class == pytest.approx(reference.per_class)
-    np.testing.assert_allclose(ours.confusion, reference.confusion)
+def test_scores_are_pooled_over_configurations_so_a_small_last_fold_weighs_what_it_holds():
+    # Fold 1 holds 4 configurations (3 right), fold 2 a single T-shirt (wrong), as the
+    # random-grasp set's fourth T-shirt item makes a fourth fold of its own.
+    classes = ("pants", "shirt", "tshirt")
+    truths = [np.array(["pants", "pants", "shirt", "tshirt"]), np.array(["tshirt"])]
+    preds = [np.array(["pants", "shirt", "shirt", "tshirt"]), np.array(["shirt"])]
+    r = score_folds(classes, truths, preds)
+    assert r.overall == pytest.approx(3 / 5)
+    assert r.fold_mean == pytest.approx((3 / 4 + 0) / 2)
+    assert r.per_class == pytest.approx({"pants": 0.5, "shirt": 1.0, "tshirt": 0.5})
+    np.testing.assert_allclose(r.confusion, [[0.5, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.5, 0.5]])
 
 
 def test_ece_is_zero_when_confidence_equals_accuracy_and_the_gap_otherwise():

@@ -41,6 +41,42 @@ def test_protocol_scores_separable_classes_perfectly_and_noise_near_chance():
     np.testing.assert_allclose(bad.confusion.sum(axis=1), 1.0)
 
 
+def test_c_is_chosen_without_ever_fitting_on_the_held_out_items(monkeypatch):
+    import model_export.protocol as protocol
+
+    x, y, items = _data(False, seed=2)
+    rows = np.arange(len(y), dtype=np.float32)[:, None]
+    fitted: list[set[int]] = []
+    real = protocol.linear_svm
+
+    class Recording:
+        """The real SVM, told which rows (column 0) each fit was given."""
+
+        def __init__(self, C: float) -> None:
+            self.model = real(C)
+
+        def fit(self, xr, yr):
+            fitted.append(set(xr[:, 0].astype(int).tolist()))
+            self.model.fit(xr[:, 1:], yr)
+            return self
+
+        def predict(self, xr):
+            return self.model.predict(xr[:, 1:])
+
+    monkeypatch.setattr(protocol, "linear_svm", Recording)
+    grid = (0.01, 1.0)
+    protocol.leave_one_garment_out(np.hstack([rows, x]), y, items, CLASSES, grid=grid)
+    folds = protocol_folds(y, items)
+    # Per outer fold: len(grid) x (inner folds) fits for C, then the final fit on the training part.
+    per_fold = len(grid) * (len(folds) - 1) + 1
+    assert len(fitted) == per_fold * len(folds)
+    for r, test in enumerate(folds):
+        train = set(np.flatnonzero(~test).tolist())
+        fits = fitted[r * per_fold : (r + 1) * per_fold]
+        assert fits[-1] == train
+        assert all(f < train for f in fits[:-1])  # inner fits leave a training item out
+
+
 def test_calibrated_svm_probabilities_follow_the_bundle_class_order():
     x, y, items = _data(True)
     fit = fit_svm(x, y, items, grid=(0.1,))
