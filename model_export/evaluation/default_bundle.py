@@ -22,16 +22,25 @@ import numpy as np
 from model_export.bundle_build import write_bundle
 from model_export.evaluation.baselines import encoder_features
 from model_export.garment_set import load_set
+from model_export.protocol import score_folds
 from model_export.svm import fit_svm
 from service.bundle import Bundle
 
 
 def _accuracy(predicted: np.ndarray, labels: np.ndarray, classes: tuple[str, ...]) -> dict:
-    per_class = {c: round(float((predicted[labels == c] == c).mean()), 4)
-                 for c in classes if (labels == c).any()}  # fmt: skip
-    return {"configurations": int(len(labels)),
-            "overall": round(float((predicted == labels).mean()), 4),
+    r = score_folds(classes, [labels], [predicted])
+    per_class = {c: round(v, 4) for c, v in r.per_class.items() if (labels == c).any()}
+    return {"configurations": int(len(labels)), "overall": round(r.overall, 4),
             "per_class": per_class}  # fmt: skip
+
+
+Part = tuple[np.ndarray, np.ndarray, np.ndarray]  # (features, labels, item ids)
+
+
+def _pooled(parts: list[Part]) -> Part:
+    """The parts' features, labels and item ids, each concatenated in order."""
+    x, y, g = (np.concatenate(column) for column in zip(*parts, strict=True))
+    return x, y, g
 
 
 def extra_set(bundle: Bundle, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
@@ -65,35 +74,32 @@ def write_default_bundle(
     """
     classes = evaluated.classes
     sets = [extra_set(evaluated, p) for p in extra_sets]
+    replicas: Part = (features, labels, items)
+    parts: list[Part] = [s[:3] for s in sets]
     checks: dict[str, Any] = {}
     if sets:
-        replica_only = fit_svm(features, labels, items).estimator
+        replica_only = fit_svm(*replicas).estimator
+        x_extra, y_extra, _ = _pooled(parts)
         checks["replica_svm_on_extra_sets"] = _accuracy(
-            replica_only.predict(np.concatenate([s[0] for s in sets])),
-            np.concatenate([s[1] for s in sets]),
-            classes,
+            replica_only.predict(x_extra), y_extra, classes
         )
         held_out = {}
-        for i, (path, (x, y, _, _)) in enumerate(zip(extra_sets, sets, strict=True)):
-            others = [s for j, s in enumerate(sets) if j != i]
-            fit = fit_svm(np.concatenate([features, *(s[0] for s in others)]),
-                          np.concatenate([labels, *(s[1] for s in others)]),
-                          np.concatenate([items, *(s[2] for s in others)]))  # fmt: skip
+        for i, (path, (x, y, _)) in enumerate(zip(extra_sets, parts, strict=True)):
+            fit = fit_svm(*_pooled([replicas, *parts[:i], *parts[i + 1 :]]))
             held_out[str(path)] = _accuracy(fit.estimator.predict(x), y, classes)
         checks["cross_check_each_extra_set_held_out"] = held_out
         checks["cross_check_mean_overall"] = round(
             float(np.mean([v["overall"] for v in held_out.values()])), 4
         )
-    all_labels = np.concatenate([labels, *(s[1] for s in sets)])
-    fit = fit_svm(np.concatenate([features, *(s[0] for s in sets)]), all_labels,
-                  np.concatenate([items, *(s[2] for s in sets)]))  # fmt: skip
+    all_features, all_labels, all_items = _pooled([replicas, *parts])
+    fit = fit_svm(all_features, all_labels, all_items)
     grasp_modes = Counter(c.grasp_mode for s in sets for c in s[3])
     classifier: dict[str, Any] = {
         "data": "synthetic: every replica capture of the paper's datasets (model_export."
         "replicas) plus the extra garment sets (model_export.garment_set); XPBD cloth, virtual "
         "Kinect-class depth sensor, fused by the service pipeline",
         "configurations": int(len(all_labels)),
-        "items": len(set(items.tolist())) + sum(len(set(s[2].tolist())) for s in sets),
+        "items": len(set(all_items.tolist())),
         "per_class": dict(Counter(all_labels.tolist())),
         "replica_datasets": dict(Counter(datasets.tolist())),
         "extra_sets": {

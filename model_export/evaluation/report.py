@@ -223,7 +223,7 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         if checks:
             out += ["", "Garments the SVM never saw (extra sets: other seeds, 36 views a turn, "
                     "every class under random, lowest-point and unfolding grasps):", "",
-                    _check_table(checks, b["extra_sets"])]  # fmt: skip
+                    _check_table(checks)]  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out) + "\n")
     return path
@@ -241,7 +241,7 @@ def _bundle_text(b: dict[str, Any]) -> str:
     )
 
 
-def _check_table(checks: dict[str, Any], extra_sets: dict[str, Any]) -> str:
+def _check_table(checks: dict[str, Any]) -> str:
     rows = [("SVM on the replicas only, all extra sets", checks["replica_svm_on_extra_sets"])]
     rows += [(f"SVM on the replicas and the other extra sets, `{p}` held out", v)
              for p, v in checks["cross_check_each_extra_set_held_out"].items()]  # fmt: skip
