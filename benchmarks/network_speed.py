@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from model_export.network import KnnNet, NetworkConfig
-from model_export.onnx_export import export_encoder
-from service.encoder import OnnxEncoder
-from service.neighbours import knn_batch
+from model_export.training.network import KnnNet, NetworkConfig
+from model_export.training.onnx_export import export_encoder
+from service.pipeline.encoder import OnnxEncoder
+from service.pipeline.neighbours import knn_batch
 
 REPO = Path(__file__).resolve().parent.parent
 THREADS = 2

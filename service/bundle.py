@@ -8,10 +8,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from service.classifier import GarmentClassifier
-from service.encoder import OnnxEncoder
 from service.errors import BundleError
-from service.pipeline import PIPELINE_VERSION, Preprocessing
+from service.pipeline.classifier import GarmentClassifier
+from service.pipeline.encoder import OnnxEncoder
+from service.pipeline.flow import PIPELINE_VERSION, Preprocessing
 
 MANIFEST = "bundle.json"
 REQUIRED_FILES = ("encoder.onnx", "classifier.joblib")

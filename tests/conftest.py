@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service.capture import Capture, Intrinsics
+from service.pipeline.capture import Capture, Intrinsics
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_BUNDLE = REPO / "bundles" / "default"
@@ -22,11 +22,11 @@ def tiny_bundle(tmp_path_factory) -> Path:
     """
     import torch
 
-    from model_export.bundle_build import GARMENT_CLASSES, write_bundle
-    from model_export.network import KnnNet, NetworkConfig
-    from model_export.onnx_export import export_encoder
-    from model_export.svm import fit_svm
-    from service.pipeline import Preprocessing
+    from model_export.bundles.svm import fit_svm
+    from model_export.bundles.write import GARMENT_CLASSES, write_bundle
+    from model_export.training.network import KnnNet, NetworkConfig
+    from model_export.training.onnx_export import export_encoder
+    from service.pipeline.flow import Preprocessing
 
     out = tmp_path_factory.mktemp("bundle")
     torch.manual_seed(0)

@@ -16,10 +16,10 @@ def _imported_roots(modules: str, roots: tuple[str, ...]) -> list[str]:
 
 
 def test_service_never_imports_torch_or_model_export():
-    modules = "service.app, service.pipeline, service.__main__"
+    modules = "service.api.app, service.pipeline.flow, service.__main__"
     assert _imported_roots(modules, ("torch", "model_export")) == []
 
 
 def test_pipeline_modules_import_nothing_of_the_web_layer():
-    modules = "service.pipeline, service.bundle"
+    modules = "service.pipeline.flow, service.bundle"
     assert _imported_roots(modules, ("fastapi", "starlette", "uvicorn")) == []

@@ -11,10 +11,10 @@ import httpx
 import numpy as np
 import pytest
 
+from service.api.decode import DepthPart, capture_from_wire
+from service.api.schemas import ClassifyMeta
 from service.bundle import load_bundle
-from service.pipeline import capture_feature, cloud_feature, fuse_capture
-from service.schemas import ClassifyMeta
-from service.wire import DepthPart, capture_from_wire
+from service.pipeline.flow import capture_feature, cloud_feature, fuse_capture
 from tests.conftest import DEFAULT_BUNDLE, REPO, SAMPLE_CAPTURE
 
 
@@ -100,7 +100,7 @@ def test_a_bad_request_does_not_take_the_server_down(server):
 
 @pytest.mark.slow
 def test_offline_feature_path_and_served_path_give_the_same_feature():
-    from model_export.wire import read_wire
+    from model_export.sensor.upload import read_wire
 
     bundle = load_bundle(DEFAULT_BUNDLE, threads=1)
     prep = bundle.preprocessing

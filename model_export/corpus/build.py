@@ -20,7 +20,7 @@ from model_export.corpus.base_meshes import BASE_MESH_GROUPS, load_base_meshes
 from model_export.corpus.families import PROCEDURAL_FAMILIES
 from model_export.corpus.meshes import rotation, transformed
 from model_export.corpus.sampling import sample_surface
-from service.sampling import normalise_unit_ball
+from service.pipeline.sampling import normalise_unit_ball
 
 N_POINTS = 2048
 VAL_FRACTION = 0.1

@@ -1,7 +1,7 @@
 """Area-uniform surface sampling of a mesh.
 
 Normalisation into the unit ball is the pipeline's own step,
-:func:`service.sampling.normalise_unit_ball`, so corpus and service clouds match exactly.
+:func:`service.pipeline.sampling.normalise_unit_ball`, so corpus and service clouds match exactly.
 """
 
 from __future__ import annotations

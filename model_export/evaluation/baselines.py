@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
-from model_export.build_default import set_features
-from service.encoder import OnnxEncoder
-from service.pipeline import Preprocessing, network_input
+from model_export.bundles.build import set_features
+from service.pipeline.encoder import OnnxEncoder
+from service.pipeline.flow import Preprocessing, network_input
 
 
 @dataclass(frozen=True)
@@ -102,8 +102,8 @@ def random_encoder_features(
     """(S, 512) float32 features of an untrained encoder (torch seed ``seed``), run as ONNX."""
     import torch
 
-    from model_export.network import KnnNet, NetworkConfig
-    from model_export.onnx_export import export_encoder
+    from model_export.training.network import KnnNet, NetworkConfig
+    from model_export.training.onnx_export import export_encoder
 
     torch.manual_seed(seed)
     net = KnnNet(NetworkConfig(k=preprocessing.k)).eval()

@@ -1,7 +1,7 @@
 """Are the service's probabilities honest? Calibration of the sigmoid-calibrated SVM.
 
-Under the protocol's folds, `model_export.svm.fit_svm` (the classifier the bundle ships) is fitted
-on the training items and its ``predict_proba`` taken on the held-out ones. The expected
+Under the protocol's folds, `model_export.bundles.svm.fit_svm` (the classifier the bundle ships)
+is fitted on the training items and its ``predict_proba`` taken on the held-out ones. The expected
 calibration error (ECE) compares the top probability with the accuracy in equal-width
 confidence bins (Guo et al. 2017).
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from model_export.protocol import protocol_folds
-from model_export.svm import C_GRID, fit_svm
+from model_export.bundles.svm import C_GRID, fit_svm
+from model_export.evaluation.protocol import protocol_folds
 
 
 @dataclass(frozen=True)

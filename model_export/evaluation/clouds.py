@@ -1,7 +1,7 @@
 """Render and fuse replica configurations into a resumable cache of fused clouds.
 
-Every configuration is re-rendered from its stored mesh (`model_export.replica_store`) and fused
-exactly as the service fuses an upload (`service.pipeline.fuse_capture`). One file per
+Every configuration is re-rendered from its stored mesh (`model_export.datasets.store`) and fused
+exactly as the service fuses an upload (`service.pipeline.flow.fuse_capture`). One file per
 configuration under ``data/cache/fused/{capture tag}/{dataset}/{index}.npz`` holds:
 
 - ``points_gravity_m`` (M, 3) float16, metres, gravity-aligned gripper frame;
@@ -26,12 +26,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from model_export.replica_store import ReplicaConfig, load_mesh, render_config
-from model_export.sensor import render_capture, sample_rig
-from service.capture import Capture
+from model_export.datasets.store import ReplicaConfig, load_mesh, render_config
+from model_export.sensor.render import render_capture
+from model_export.sensor.rig import sample_rig
 from service.errors import PipelineError
-from service.pipeline import Preprocessing, fuse_capture
-from service.segment import Region, segment_frame
+from service.pipeline.capture import Capture
+from service.pipeline.flow import Preprocessing, fuse_capture
+from service.pipeline.segment import Region, segment_frame
 
 DEFAULT_CACHE = Path("data/cache/fused")
 
@@ -40,14 +41,13 @@ DEFAULT_CACHE = Path("data/cache/fused")
 # must not be answered from a stale cache.
 _PACKAGES = Path(__file__).resolve().parents[2]
 _RENDER_SOURCES = (
-    "model_export/sensor*.py",
-    "model_export/scene.py",
-    "model_export/garment_set.py",
-    "model_export/replica_store.py",
+    "model_export/sensor/*.py",
+    "model_export/datasets/garment_set.py",
+    "model_export/datasets/store.py",
     "model_export/evaluation/clouds.py",
-    "service/segment.py",
-    "service/fusion.py",
-    "service/pipeline.py",
+    "service/pipeline/segment.py",
+    "service/pipeline/fusion.py",
+    "service/pipeline/flow.py",
 )
 
 
@@ -94,7 +94,7 @@ def render_at_distance(config: ReplicaConfig, root: Path, distance_m: float) -> 
 
     `sample_rig` raises the distance in 5 cm steps until the swept cylinder of the garment
     fits the image, so the distance used is returned with the capture. The garment extent is
-    measured as `model_export.garment_set.frame_and_render` measures it.
+    measured as `model_export.sensor.render.frame_and_render` measures it.
 
     Returns
     -------

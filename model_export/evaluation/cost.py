@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from model_export.bundles.svm import C_GRID
 from model_export.evaluation.clouds import CaptureSettings, FusedSet
-from model_export.svm import C_GRID
 
 FULL_CONFIGS = {"random_grasp": (758, 90), "lowest_point": (720, 40), "unfolding_point": (360, 40)}
 # (configurations, protocol folds) of the three evaluations at full size.
@@ -27,7 +27,7 @@ def svm_seconds(n_c: int = len(C_GRID), max_group_folds: int = 10) -> float:
     """Seconds of the full SVM protocols (ours and the random encoder) and the calibration.
 
     Protocol: per fold, n_c x (folds - 1) inner fits and one final fit; calibration
-    (`model_export.svm.fit_svm`): per fold, n_c x 10 grouped-CV fits and about 6 more.
+    (`model_export.bundles.svm.fit_svm`): per fold, n_c x 10 grouped-CV fits and about 6 more.
     """
     sample_fits = 0.0
     for n, f in FULL_EVALUATIONS.values():

@@ -1,9 +1,9 @@
 """The evaluated default bundle: its SVM fitted on every replica capture, its summary attached.
 
 The encoder is the one the evaluation measured (copied unchanged from the evaluated bundle); the
-classifier is `model_export.svm.fit_svm` (C by item-grouped CV, sigmoid-calibrated) on the
+classifier is `model_export.bundles.svm.fit_svm` (C by item-grouped CV, sigmoid-calibrated) on the
 service features of every fused replica configuration plus, optionally, extra fused garment
-sets (`model_export.garment_set`: garments of other seeds, 36 views a turn, and towels
+sets (`model_export.datasets.garment_set`: garments of other seeds, 36 views a turn, and towels
 held at a corner, which the paper's datasets lack).
 
 Two checks say how the bundle does on garments it never saw: the replica-only SVM classifying
@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from model_export.bundle_build import write_bundle
+from model_export.bundles.svm import fit_svm
+from model_export.bundles.write import write_bundle
+from model_export.datasets.garment_set import load_set
 from model_export.evaluation.baselines import encoder_features
-from model_export.garment_set import load_set
-from model_export.protocol import score_folds
-from model_export.svm import fit_svm
+from model_export.evaluation.protocol import score_folds
 from service.bundle import Bundle
 
 
@@ -96,7 +96,8 @@ def write_default_bundle(
     grasp_modes = Counter(c.grasp_mode for s in sets for c in s[3])
     classifier: dict[str, Any] = {
         "data": "synthetic: every replica capture of the paper's datasets (model_export."
-        "replicas) plus the extra garment sets (model_export.garment_set); XPBD cloth, virtual "
+        "datasets.replicas) plus the extra garment sets (model_export.datasets.garment_set); "
+        "XPBD cloth, virtual "
         "Kinect-class depth sensor, fused by the service pipeline",
         "configurations": int(len(all_labels)),
         "items": len(set(all_items.tolist())),

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from model_export.protocol import ProtocolResult, protocol_folds, score_folds
+from model_export.evaluation.protocol import ProtocolResult, protocol_folds, score_folds
 
 DEPTH_RANGE_M = 0.5  # relative depths are clipped to +-0.5 m, about a garment's thickness swing
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from model_export.protocol import ProtocolResult
+from model_export.evaluation.protocol import ProtocolResult
 
 PAPER = "paper (real data)"
 OURS = "ours (synthetic replica)"
@@ -160,7 +160,7 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         "are not comparable as a benchmark, only as a sanity check of the method's behaviour.",
         "",
         f"Run: `{report['command']}`. Protocol: leave one garment per class out, C by inner "
-        "leave-one-out (`model_export.protocol`); accuracies pooled over every held-out "
+        "leave-one-out (`model_export.evaluation.protocol`); accuracies pooled over every held-out "
         "configuration (`overall_fold_mean` in the JSON is the plain mean over iterations). "
         "Capture settings: "
         f"{s['capture']['width_px']}x{s['capture']['height_px']} px, every "
@@ -189,7 +189,8 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
                     confusion_table(ours.confusion, ours.classes, OURS)]  # fmt: skip
         out += ["", f"![{dataset} confusion](figures/{figures[dataset].name})"]
     out += ["", "## Calibration of the SVM probabilities (ours)", "",
-            "The shipped classifier (`model_export.svm.fit_svm`: C by its own item-grouped CV, "
+            "The shipped classifier (`model_export.bundles.svm.fit_svm`: C by its own item-grouped "
+            "CV, "
             "sigmoid-calibrated LinearSVC) fitted on each fold's training items; its argmax "
             "accuracy differs a little from the protocol's plain LinearSVC in the tables above.",
             "", "| Dataset | ECE | accuracy of argmax |", "|---|---|---|"]  # fmt: skip

@@ -12,7 +12,7 @@ capture and the extra garment sets, the evaluation's summary in bundle.json
 ``--reduced`` is the CI mode: 3 items per class, 1 configuration each, every 4th view at
 160x120, a short CNN schedule, no bundle written unless --bundle-out is given.
 ``--hang-missing`` hangs the selected configurations the store lacks (through
-`model_export.replica_store`) instead of leaving them out.
+`model_export.datasets.store`) instead of leaving them out.
 """
 
 from __future__ import annotations

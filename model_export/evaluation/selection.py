@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from model_export.replica_store import ReplicaConfig, stored_stats
+from model_export.datasets.store import ReplicaConfig, stored_stats
 
 
 def select_configs(

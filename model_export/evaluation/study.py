@@ -9,6 +9,14 @@ from typing import Any
 
 import numpy as np
 
+from model_export.datasets.replicas import (
+    DATASETS,
+    MANIFEST_NAME,
+    read_manifest,
+    replica_configs,
+    write_manifest,
+)
+from model_export.datasets.store import ReplicaConfig, chunk_tasks, run_tasks
 from model_export.evaluation.baselines import (
     encoder_features,
     handcrafted_features,
@@ -20,6 +28,7 @@ from model_export.evaluation.clouds import _entry_path as cache_entry
 from model_export.evaluation.cost import FULL_CONFIGS, CaptureCost, capture_cost, full_run_estimate
 from model_export.evaluation.default_bundle import write_default_bundle
 from model_export.evaluation.depth_cnn import depth_cnn_protocol
+from model_export.evaluation.protocol import leave_one_garment_out
 from model_export.evaluation.report import (
     paper_numbers,
     plot_confusions,
@@ -31,15 +40,6 @@ from model_export.evaluation.selection import select_configs, stored_only
 from model_export.evaluation.settings import EvaluationSettings
 from model_export.evaluation.transfer import distances_used, paired, sensor_transfer
 from model_export.garments.hanging import CLASSES
-from model_export.protocol import leave_one_garment_out
-from model_export.replica_store import ReplicaConfig, chunk_tasks, run_tasks
-from model_export.replicas import (
-    DATASETS,
-    MANIFEST_NAME,
-    read_manifest,
-    replica_configs,
-    write_manifest,
-)
 from service.bundle import load_bundle
 
 EVALUATIONS = {
@@ -190,7 +190,8 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         calibrations, s.reports_dir / "figures" / "reliability.png"
     )
     report: dict[str, Any] = {
-        "data": "synthetic replicas of the paper's datasets (model_export.replicas); the paper's "
+        "data": "synthetic replicas of the paper's datasets (model_export.datasets.replicas); "
+        "the paper's "
         "numbers under 'paper' are from real ASUS Xtion data",
         "command": command,
         "bundle": {"id": bundle.bundle_id, "encoder_note": _encoder_note(bundle.manifest)},

@@ -14,9 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from model_export.bundles.svm import C_GRID, linear_svm
 from model_export.evaluation.clouds import CaptureSettings, FusedSet
-from model_export.protocol import ProtocolResult, leave_one_garment_out, protocol_folds, score_folds
-from model_export.svm import C_GRID, linear_svm
+from model_export.evaluation.protocol import (
+    ProtocolResult,
+    leave_one_garment_out,
+    protocol_folds,
+    score_folds,
+)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,125 @@
+"""The paper's evaluation protocol (Sec. IV): leave one garment per class out.
+
+In iteration r the r-th item of every class is held out, a linear SVM is fitted on the other
+items with C chosen by the same leave-one-item-per-class-out cross-validation run inside the
+training items only, and the held-out configurations are classified. There are as many
+iterations as items in the largest class, and every configuration is held out exactly once.
+
+Accuracies are pooled over the held-out configurations of all iterations (every configuration
+counts once): where classes have unequal item counts (the random-grasp set has four T-shirts
+and three of everything else), the last iteration holds out a T-shirt only, and a plain mean of
+per-iteration accuracies would give those few configurations a quarter of the weight. The
+paper's figures agree with pooling: its Table I per-class accuracies weighted by the class sizes
+give its overall 0.82, while their plain mean is 0.75. The per-iteration mean is kept as
+``fold_mean``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from model_export.bundles.svm import C_GRID, linear_svm
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """Accuracies (0-1) pooled over every held-out configuration, the row-normalised confusion
+    matrix (rows true, columns predicted; its diagonal is ``per_class``), the C chosen in each
+    iteration and the plain mean of the per-iteration accuracies."""
+
+    classes: tuple[str, ...]
+    overall: float
+    per_class: dict[str, float]
+    confusion: np.ndarray
+    chosen_c: tuple[float, ...]
+    fold_mean: float
+
+
+def protocol_folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
+    """Fold r holds the r-th item (sorted ids) of every class that has one."""
+    per_class = {c: sorted(set(items[labels == c])) for c in np.unique(labels)}
+    n_folds = max(len(v) for v in per_class.values())
+    folds = []
+    for r in range(n_folds):
+        held = {v[r] for v in per_class.values() if r < len(v)}
+        folds.append(np.isin(items, list(held)))
+    return folds
+
+
+def _choose_c(x: np.ndarray, y: np.ndarray, items: np.ndarray, grid: tuple[float, ...]) -> float:
+    folds = protocol_folds(y, items)
+    best, best_acc = grid[0], -1.0
+    for C in grid:
+        correct = total = 0
+        for test in folds:
+            train = ~test
+            if test.sum() == 0 or len(np.unique(y[train])) < len(np.unique(y)):
+                continue
+            model = linear_svm(C).fit(x[train], y[train])
+            correct += int((model.predict(x[test]) == y[test]).sum())
+            total += int(test.sum())
+        acc = correct / max(total, 1)
+        if acc > best_acc:
+            best, best_acc = C, acc
+    return best
+
+
+def score_folds(
+    classes: tuple[str, ...],
+    truths: list[np.ndarray],
+    predictions: list[np.ndarray],
+    chosen_c: tuple[float, ...] = (),
+) -> ProtocolResult:
+    """Pool the held-out predictions of every fold into accuracies and a confusion matrix.
+
+    Parameters
+    ----------
+    truths, predictions : one (S_r,) array of class names per fold.
+    """
+    truth, pred = np.concatenate(truths), np.concatenate(predictions)
+    counts = np.zeros((len(classes), len(classes)))
+    for t, p in zip(truth, pred, strict=True):
+        counts[classes.index(t), classes.index(p)] += 1
+    per_row = counts.sum(axis=1)
+    confusion = counts / np.maximum(per_row[:, None], 1)
+    per_class = {c: float(confusion[i, i]) if per_row[i] else float("nan")
+                 for i, c in enumerate(classes)}  # fmt: skip
+    fold_mean = float(np.mean([(p == t).mean() for t, p in zip(truths, predictions, strict=True)]))
+    return ProtocolResult(
+        classes=classes,
+        overall=float((pred == truth).mean()),
+        per_class=per_class,
+        confusion=confusion,
+        chosen_c=chosen_c,
+        fold_mean=fold_mean,
+    )
+
+
+def leave_one_garment_out(
+    features: np.ndarray,
+    labels: np.ndarray,
+    items: np.ndarray,
+    classes: tuple[str, ...],
+    grid: tuple[float, ...] = C_GRID,
+) -> ProtocolResult:
+    """Run the protocol.
+
+    Parameters
+    ----------
+    features : (S, D) float32 feature per configuration.
+    labels : (S,) class names.
+    items : (S,) garment item ids (a configuration belongs to one item).
+    classes : class order of the confusion matrix.
+    """
+    truths, predictions, chosen = [], [], []
+    for test in protocol_folds(labels, items):
+        train = ~test
+        C = _choose_c(features[train], labels[train], items[train], grid)
+        chosen.append(C)
+        predictions.append(
+            linear_svm(C).fit(features[train], labels[train]).predict(features[test])
+        )
+        truths.append(labels[test])
+    return score_folds(classes, truths, predictions, tuple(chosen))

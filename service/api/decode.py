@@ -1,0 +1,179 @@
+"""Decoding of the wire formats of POST /v1/classify into a validated Capture."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+from PIL import Image
+
+from service.api.schemas import ClassifyMeta
+from service.errors import InvalidCapture, InvalidPointCloud, PipelineError
+from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
+from service.pipeline.segment import Region
+
+NPY_MAGIC = b"\x93NUMPY"
+ZIP_MAGIC = b"PK\x03\x04"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MAX_DECODED_BYTES = 1 << 30
+MAX_PNG_SIDE = 4096
+
+
+class UnsupportedMedia(PipelineError):
+    """A depth part is in none of the accepted formats."""
+
+    code = "unsupported_media_type"
+
+
+@dataclass(frozen=True)
+class DepthPart:
+    filename: str
+    data: bytes
+
+
+def _load_npy(data: bytes) -> np.ndarray:
+    try:
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InvalidCapture(f"the .npy depth part could not be read: {exc}") from exc
+
+
+def _load_npz(data: bytes) -> np.ndarray:
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            infos = zf.infolist()
+            if sum(i.file_size for i in infos) > MAX_DECODED_BYTES:
+                raise InvalidCapture("the .npz depth part decompresses to more than 1 GiB.")
+            names = [i.filename.removesuffix(".npy") for i in infos]
+    except zipfile.BadZipFile as exc:
+        raise InvalidCapture(f"the .npz depth part is not a valid zip archive: {exc}") from exc
+    if "depth" in names:
+        key = "depth"
+    elif len(names) == 1:
+        key = names[0]
+    else:
+        raise InvalidCapture(f"the .npz holds {names}; name the depth stack 'depth'.")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            return np.asarray(npz[key])
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise InvalidCapture(f"the .npz depth part could not be read: {exc}") from exc
+
+
+def _load_png(data: bytes, name: str) -> np.ndarray:
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            if max(img.size) > MAX_PNG_SIDE:
+                raise InvalidCapture(f"{name} is {img.size[0]}x{img.size[1]}, over the limit.")
+            if img.mode not in ("I;16", "I;16B", "I;16L", "I"):
+                raise InvalidCapture(
+                    f"{name} is a {img.mode} PNG; depth PNGs must be 16-bit greyscale millimetres."
+                )
+            arr = np.asarray(img)
+    except (OSError, SyntaxError, Image.DecompressionBombError) as exc:
+        raise InvalidCapture(f"{name} is not a readable PNG: {exc}") from exc
+    if arr.dtype != np.uint16:
+        if arr.min() < 0 or arr.max() > 65535:
+            raise InvalidCapture(f"{name} holds values outside 16 bits.")
+        arr = arr.astype(np.uint16)
+    return arr
+
+
+def decode_depth(parts: list[DepthPart], depth_unit: str) -> np.ndarray:
+    """Decode the depth parts to an (N, H, W) float32 stack in metres."""
+    if not parts:
+        raise InvalidCapture("the request has no depth part.")
+    kinds = []
+    for p in parts:
+        head = p.data[:8]
+        if head.startswith(NPY_MAGIC):
+            kinds.append("npy")
+        elif head.startswith(ZIP_MAGIC):
+            kinds.append("npz")
+        elif head.startswith(PNG_MAGIC):
+            kinds.append("png")
+        else:
+            raise UnsupportedMedia(
+                f"depth part {p.filename!r} is neither .npy, .npz nor 16-bit PNG."
+            )
+    if len(parts) > 1 and set(kinds) != {"png"}:
+        raise InvalidCapture("send one .npy/.npz stack, or one 16-bit PNG part per frame.")
+    if kinds[0] == "png":
+        frames = [_load_png(p.data, p.filename) for p in parts]
+        if len({f.shape for f in frames}) != 1:
+            raise InvalidCapture("the PNG frames differ in size.")
+        stack: np.ndarray = np.stack(frames)
+    else:
+        stack = _load_npy(parts[0].data) if kinds[0] == "npy" else _load_npz(parts[0].data)
+    if stack.ndim == 2:
+        stack = stack[None]
+    if stack.ndim != 3:
+        raise InvalidCapture(f"depth must be a [N, H, W] stack, got shape {stack.shape}.")
+    if depth_unit == "mm":
+        if stack.dtype != np.uint16:
+            raise InvalidCapture(f"depth_unit 'mm' needs uint16 depth, got {stack.dtype}.")
+        return depth_mm_to_m(stack)
+    if stack.dtype != np.float32:
+        raise InvalidCapture(f"depth_unit 'm' needs float32 depth, got {stack.dtype}.")
+    return stack
+
+
+def region_from_meta(meta: ClassifyMeta, default: Region) -> Region:
+    """The request's region, its unset fields taken from the bundle's default."""
+    if meta.region is None:
+        return default
+    given = meta.region.model_dump(exclude_none=True)
+    values = {**default.__dict__, **given}
+    return Region(**values)
+
+
+def capture_from_wire(meta: ClassifyMeta, parts: list[DepthPart]) -> Capture:
+    """Decode and validate a whole request body."""
+    depth_m = decode_depth(parts, meta.depth_unit)
+    i = meta.intrinsics
+    intrinsics = Intrinsics(fx=i.fx, fy=i.fy, cx=i.cx, cy=i.cy, width=i.width, height=i.height)
+    try:
+        T_world_camera = np.asarray(meta.T_world_camera, dtype=np.float64)
+        T_world_gripper = np.asarray(meta.T_world_gripper, dtype=np.float64)
+    except ValueError as exc:
+        raise InvalidCapture(f"poses must be 4x4 nested lists of numbers: {exc}") from exc
+    return validate_capture(depth_m, intrinsics, T_world_camera, T_world_gripper)
+
+
+MAX_CLOUD_POINTS = 2_000_000
+
+
+def decode_points(part: DepthPart) -> np.ndarray:
+    """A point cloud part (.npy (M, 3) float, ASCII/binary PLY or PCD) as (M, 3) float32 metres."""
+    head = part.data[:16]
+    if head.startswith(NPY_MAGIC):
+        points = _load_npy(part.data)
+    elif head.startswith(b"ply") or head.lstrip().startswith((b"# .PCD", b"VERSION", b"FIELDS")):
+        points = _load_with_open3d(part.data, ".ply" if head.startswith(b"ply") else ".pcd")
+    else:
+        raise UnsupportedMedia(f"points part {part.filename!r} is neither .npy, PLY nor PCD.")
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidPointCloud(f"points must be an (M, 3) array, got shape {points.shape}.")
+    if points.dtype.kind != "f":
+        raise InvalidPointCloud(f"points must be floating point metres, got {points.dtype}.")
+    if points.shape[0] > MAX_CLOUD_POINTS:
+        raise InvalidPointCloud(f"{points.shape[0]} points is over the {MAX_CLOUD_POINTS} limit.")
+    points = points[np.all(np.isfinite(points), axis=1)]
+    return points.astype(np.float32)
+
+
+def _load_with_open3d(data: bytes, suffix: str) -> np.ndarray:
+    import tempfile
+
+    import open3d as o3d
+
+    with tempfile.NamedTemporaryFile(suffix=suffix) as f:
+        f.write(data)
+        f.flush()
+        cloud = o3d.io.read_point_cloud(f.name, format=suffix[1:])
+    points = np.asarray(cloud.points)
+    if points.size == 0:
+        raise InvalidPointCloud(f"the {suffix[1:].upper()} part holds no readable point.")
+    return points

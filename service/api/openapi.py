@@ -1,0 +1,50 @@
+"""The committed OpenAPI document: the app's schema plus the `meta` part's JSON schema."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI
+
+from service.api.schemas import ClassifyMeta
+
+OPENAPI_PATH = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
+
+
+def document(app: FastAPI) -> dict[str, Any]:
+    """The app's OpenAPI schema, with ClassifyMeta documented as the `meta` part's content."""
+    schema = app.openapi()
+    meta_schema = ClassifyMeta.model_json_schema(ref_template="#/components/schemas/{model}")
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for name, sub in meta_schema.pop("$defs", {}).items():
+        components.setdefault(name, sub)
+    components["ClassifyMeta"] = meta_schema
+    body = schema["paths"]["/v1/classify"]["post"]["requestBody"]["content"]
+    media = body["multipart/form-data"]
+    media["encoding"] = {
+        "meta": {"contentType": "application/json"},
+        "depth": {"contentType": "application/octet-stream, image/png"},
+    }
+    ref = media["schema"]["$ref"].rsplit("/", 1)[-1]
+    form = components[ref]
+    form["properties"]["meta"]["contentMediaType"] = "application/json"
+    form["properties"]["meta"]["contentSchema"] = {"$ref": "#/components/schemas/ClassifyMeta"}
+    return schema
+
+
+def render(app: FastAPI) -> str:
+    return json.dumps(document(app), indent=2, sort_keys=True) + "\n"
+
+
+def main() -> None:
+    from service.api.app import create_app
+
+    OPENAPI_PATH.parent.mkdir(parents=True, exist_ok=True)
+    OPENAPI_PATH.write_text(render(create_app()))
+    print(f"wrote {OPENAPI_PATH}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""The one pipeline: capture -> segment -> fuse -> sample -> neighbours -> encode -> classify.
+
+Training (in model_export) and serving call these same functions.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from service.errors import EmptyPointCloud, EmptyRegion
+from service.pipeline.capture import Capture
+from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
+from service.pipeline.neighbours import knn_indices
+from service.pipeline.sampling import sample_cloud
+from service.pipeline.segment import Region, segment_frame
+
+if TYPE_CHECKING:
+    from service.pipeline.encoder import OnnxEncoder
+
+PIPELINE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Preprocessing:
+    """Every parameter between the depth frames and the network input; stored in bundle.json."""
+
+    n_points: int = 1024
+    k: int = 8
+    voxel_size_m: float = 2.0 / 256
+    sdf_trunc_m: float = 3 * 2.0 / 256
+    sampling_seed: int = 0
+    min_fused_points: int = 64
+    region: Region = field(default_factory=Region)
+    pipeline_version: int = PIPELINE_VERSION
+
+    @property
+    def fusion(self) -> FusionConfig:
+        return FusionConfig(voxel_size_m=self.voxel_size_m, sdf_trunc_m=self.sdf_trunc_m)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> Preprocessing:
+        raw = dict(raw)
+        region = Region(**raw.pop("region", {}))
+        return cls(region=region, **raw)
+
+
+@dataclass
+class Timings:
+    """Milliseconds spent per stage."""
+
+    ms: dict[str, float] = field(default_factory=dict)
+
+    def stage(self, name: str, start: float) -> float:
+        now = time.perf_counter()
+        self.ms[name] = round((now - start) * 1000.0, 3)
+        return now
+
+
+def fuse_capture(
+    capture: Capture,
+    preprocessing: Preprocessing,
+    region: Region | None = None,
+    timings: Timings | None = None,
+) -> np.ndarray:
+    """Segment every frame and fuse the crops into one cloud.
+
+    Returns
+    -------
+    (M, 3) float32, metres, gravity-aligned gripper frame (origin at the gripper, z up).
+    """
+    timings = timings or Timings()
+    region = region or preprocessing.region
+    t = time.perf_counter()
+    crops = [
+        segment_frame(d, capture.intrinsics, Tc, Tg, region)
+        for d, Tc, Tg in zip(
+            capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True
+        )
+    ]
+    if all(c is None for c in crops):
+        raise EmptyRegion(
+            "no valid depth pixel lies inside the region below the gripper; check the poses, "
+            "the depth unit and the region."
+        )
+    t = timings.stage("segment", t)
+    T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
+    points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
+    timings.stage("fuse", t)
+    if points.shape[0] < preprocessing.min_fused_points:
+        raise EmptyPointCloud(
+            f"fusion produced {points.shape[0]} surface points; at least "
+            f"{preprocessing.min_fused_points} are needed to classify."
+        )
+    return points
+
+
+def network_input(
+    points: np.ndarray, preprocessing: Preprocessing, seed: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample, normalise and find neighbours: the encoder's two inputs for one cloud.
+
+    Parameters
+    ----------
+    points : (M, 3) float32, metres, gravity-aligned frame.
+
+    Returns
+    -------
+    (n, 3) float32 unit-ball points and (n, k) int64 neighbour indices.
+    """
+    rng = np.random.default_rng(preprocessing.sampling_seed if seed is None else seed)
+    sampled = sample_cloud(points, preprocessing.n_points, rng)
+    return sampled, knn_indices(sampled, preprocessing.k)
+
+
+def cloud_feature(
+    points: np.ndarray,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
+    timings: Timings | None = None,
+) -> np.ndarray:
+    """The 512-D feature of a fused cloud: (M, 3) float32 metres -> (512,) float32."""
+    timings = timings or Timings()
+    t = time.perf_counter()
+    sampled, knn = network_input(points, preprocessing)
+    t = timings.stage("sample_knn", t)
+    feature = encoder.features(sampled[None], knn[None])[0]
+    timings.stage("encode", t)
+    return feature
+
+
+def capture_feature(
+    capture: Capture,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
+    region: Region | None = None,
+) -> tuple[np.ndarray, int]:
+    """Offline path: the feature of a capture and the number of fused points."""
+    points = fuse_capture(capture, preprocessing, region)
+    return cloud_feature(points, encoder, preprocessing), int(points.shape[0])

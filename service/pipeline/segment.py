@@ -1,0 +1,154 @@
+"""Segmentation: keep the depth pixels whose 3-D point hangs below the gripper."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.errors import InvalidCapture
+from service.pipeline.capture import Intrinsics
+
+MAX_RADIUS_M = 1.0
+MAX_BOTTOM_M = 2.5
+MAX_TOP_M = 0.5
+
+
+@dataclass(frozen=True)
+class Region:
+    """A vertical cylinder under the gripper minus a ball around it; metres, world frame.
+
+    The cylinder's axis is the world vertical through the gripper origin; it reaches
+    `top_m` above and `bottom_m` below the gripper.
+    """
+
+    radius_m: float = 0.45
+    top_m: float = 0.02
+    bottom_m: float = 1.7
+    gripper_ball_radius_m: float = 0.06
+
+    def __post_init__(self) -> None:
+        values = (self.radius_m, self.top_m, self.bottom_m, self.gripper_ball_radius_m)
+        if not all(np.isfinite(values)):
+            raise InvalidCapture("region values must be finite numbers.")
+        if self.radius_m <= 0 or self.bottom_m <= 0:
+            raise InvalidCapture("region radius_m and bottom_m must be positive.")
+        if self.top_m < -self.bottom_m:
+            raise InvalidCapture("region top_m must lie above its bottom.")
+        if self.gripper_ball_radius_m < 0:
+            raise InvalidCapture("region gripper_ball_radius_m must not be negative.")
+        if (
+            self.radius_m > MAX_RADIUS_M
+            or self.bottom_m > MAX_BOTTOM_M
+            or self.top_m > MAX_TOP_M
+            or self.gripper_ball_radius_m > MAX_RADIUS_M
+        ):
+            raise InvalidCapture(
+                f"the region may reach at most {MAX_RADIUS_M} m from the axis, {MAX_BOTTOM_M} m "
+                f"below and {MAX_TOP_M} m above the gripper: a hanging garment fits, and the "
+                "fusion work stays bounded."
+            )
+
+
+@dataclass(frozen=True)
+class Crop:
+    """A segmented depth crop: pixels outside the region are 0, intrinsics moved to the crop."""
+
+    depth_m: np.ndarray
+    intrinsics: Intrinsics
+    n_valid: int
+
+
+def _region_corners_world(p_gripper_world: np.ndarray, region: Region) -> np.ndarray:
+    r = region.radius_m
+    x, y, z = p_gripper_world
+    xs = (x - r, x + r)
+    ys = (y - r, y + r)
+    zs = (z - region.bottom_m, z + region.top_m)
+    return np.array([[a, b, c] for a in xs for b in ys for c in zs], dtype=np.float64)
+
+
+def _pixel_box(
+    corners_world: np.ndarray, T_world_camera: np.ndarray, intr: Intrinsics
+) -> tuple[int, int, int, int, float, float] | None:
+    """Pixel bounding box (u0, v0, u1, v1) of the region and its camera-depth range (m), or
+    None when it is out of view."""
+    T_camera_world = np.linalg.inv(T_world_camera)
+    pc = corners_world @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+    z_near, z_far = float(pc[:, 2].min()), float(pc[:, 2].max())
+    if z_far <= 0:
+        return None
+    if z_near <= 1e-3:
+        # The region straddles the image plane: its projection is unbounded, use the whole image.
+        return 0, 0, intr.width, intr.height, 0.0, z_far
+    u = intr.fx * pc[:, 0] / pc[:, 2] + intr.cx
+    v = intr.fy * pc[:, 1] / pc[:, 2] + intr.cy
+    u0 = max(int(np.floor(u.min())), 0)
+    v0 = max(int(np.floor(v.min())), 0)
+    u1 = min(int(np.ceil(u.max())) + 1, intr.width)
+    v1 = min(int(np.ceil(v.max())) + 1, intr.height)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return u0, v0, u1, v1, z_near, z_far
+
+
+def segment_frame(
+    depth_m: np.ndarray,
+    intrinsics: Intrinsics,
+    T_world_camera: np.ndarray,
+    T_world_gripper: np.ndarray,
+    region: Region,
+) -> Crop | None:
+    """Mask one depth frame to the region hanging below the gripper.
+
+    Only the crop onto which the region's bounding box projects is back-projected.
+
+    Parameters
+    ----------
+    depth_m : (H, W) float32, metres, 0 invalid.
+    intrinsics : Intrinsics of the frame.
+    T_world_camera, T_world_gripper : (4, 4) float64 poses of this frame.
+    region : Region, world frame about the gripper.
+
+    Returns
+    -------
+    Crop, or None when no valid pixel falls in the region.
+    """
+    p_gripper = T_world_gripper[:3, 3]
+    box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
+    if box is None:
+        return None
+    u0, v0, u1, v1, z_near, z_far = box
+    crop = depth_m[v0:v1, u0:u1]
+    # Every point of the region has a camera depth inside its corners' range, so the wall
+    # and the floor behind or before it are dropped before any back-projection.
+    vv, uu = np.nonzero((crop >= z_near) & (crop <= z_far))
+    if vv.size == 0:
+        return None
+    z = crop[vv, uu].astype(np.float32)
+    x = (uu.astype(np.float32) + np.float32(u0 - intrinsics.cx)) * z / np.float32(intrinsics.fx)
+    y = (vv.astype(np.float32) + np.float32(v0 - intrinsics.cy)) * z / np.float32(intrinsics.fy)
+    R = T_world_camera[:3, :3].astype(np.float32)
+    # Work relative to the gripper, in float32: metre-scale offsets lose nothing that matters.
+    t = (T_world_camera[:3, 3] - p_gripper).astype(np.float32)
+    d = np.stack([x, y, z], axis=1) @ R.T + t
+    radial2 = d[:, 0] ** 2 + d[:, 1] ** 2
+    keep = (
+        (radial2 <= region.radius_m**2)
+        & (d[:, 2] <= region.top_m)
+        & (d[:, 2] >= -region.bottom_m)
+        & (np.einsum("ij,ij->i", d, d) > region.gripper_ball_radius_m**2)
+    )
+    if not keep.any():
+        return None
+    masked = np.zeros_like(crop, dtype=np.float32)
+    masked[vv[keep], uu[keep]] = crop[vv[keep], uu[keep]]
+    crop_intr = Intrinsics(
+        fx=intrinsics.fx,
+        fy=intrinsics.fy,
+        cx=intrinsics.cx - u0,
+        cy=intrinsics.cy - v0,
+        width=u1 - u0,
+        height=v1 - v0,
+    )
+    return Crop(depth_m=masked, intrinsics=crop_intr, n_valid=int(keep.sum()))

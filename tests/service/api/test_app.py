@@ -1,0 +1,266 @@
+import io
+import json
+import shutil
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from service.api.app import create_app
+from service.settings import Settings
+from tests.conftest import sphere_capture
+
+CLASSES = ["pants", "shorts", "shirt", "tshirt", "towel"]
+
+
+def _meta(cap, unit="mm", **extra):
+    i = cap.intrinsics
+    meta = {
+        "intrinsics": {
+            "fx": i.fx,
+            "fy": i.fy,
+            "cx": i.cx,
+            "cy": i.cy,
+            "width": i.width,
+            "height": i.height,
+        },
+        "depth_unit": unit,
+        "T_world_camera": cap.T_world_camera[0].tolist(),
+        "T_world_gripper": cap.T_world_gripper.tolist(),
+    }
+    meta.update(extra)
+    return json.dumps(meta)
+
+
+def _npy(arr):
+    buf = io.BytesIO()
+    np.save(buf, arr)
+    return buf.getvalue()
+
+
+def _png(frame_mm):
+    buf = io.BytesIO()
+    Image.fromarray(frame_mm).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def capture():
+    return sphere_capture(n_frames=12)
+
+
+@pytest.fixture(scope="module")
+def client(tiny_bundle):
+    with TestClient(create_app(Settings(bundle_dir=tiny_bundle, max_body_bytes=8_000_000))) as c:
+        yield c
+
+
+def _mm(cap):
+    return np.round(cap.depth_m * 1000).astype(np.uint16)
+
+
+def test_classify_returns_probabilities_over_the_five_classes(client, capture):
+    r = client.post(
+        "/v1/classify",
+        data={"meta": _meta(capture)},
+        files={"depth": ("d.npy", _npy(_mm(capture)))},
+    )
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert sorted(body["probabilities"]) == sorted(CLASSES)
+    assert sum(body["probabilities"].values()) == pytest.approx(1.0, abs=1e-6)
+    assert body["label"] == max(body["probabilities"], key=body["probabilities"].get)
+    assert body["bundle_id"] == "tiny-test-bundle"
+    assert body["n_points_fused"] > 1000
+    assert {"segment", "fuse", "encode", "total"} <= set(body["timings_ms"])
+
+
+def test_the_same_capture_as_npz_metres_and_as_pngs_gives_the_same_answer(client, capture):
+    mm = _mm(capture)
+    a = client.post(
+        "/v1/classify", data={"meta": _meta(capture)}, files={"depth": ("d.npy", _npy(mm))}
+    ).json()
+    buf = io.BytesIO()
+    np.savez_compressed(buf, depth=mm.astype(np.float32) / 1000)
+    b = client.post(
+        "/v1/classify",
+        data={"meta": _meta(capture, unit="m")},
+        files={"depth": ("d.npz", buf.getvalue())},
+    ).json()
+    files = [("depth", (f"{i:03d}.png", _png(f))) for i, f in enumerate(mm)]
+    c = client.post("/v1/classify", data={"meta": _meta(capture)}, files=files).json()
+    # PNG frames carry the very same millimetres; metres differ from mm * 0.001 in the last bit.
+    assert c["probabilities"] == a["probabilities"]
+    assert abs(b["n_points_fused"] - a["n_points_fused"]) <= 0.01 * a["n_points_fused"]
+    for k in CLASSES:
+        assert b["probabilities"][k] == pytest.approx(a["probabilities"][k], abs=2e-3)
+
+
+def test_oversized_body_is_refused_before_it_is_read(client):
+    r = client.post(
+        "/v1/classify",
+        content=b"x" * 16,
+        headers={"content-type": "multipart/form-data; boundary=x", "content-length": "9000000"},
+    )
+    assert r.status_code == 413 and r.json()["code"] == "body_too_large"
+
+
+def test_streamed_body_over_the_cap_is_refused(client):
+    def chunks():
+        for _ in range(10):
+            yield b"y" * 1_000_000
+
+    r = client.post(
+        "/v1/classify",
+        content=chunks(),
+        headers={"content-type": "multipart/form-data; boundary=x"},
+    )
+    assert r.status_code == 413
+
+
+def test_json_body_is_an_unsupported_media_type(client):
+    r = client.post("/v1/classify", json={"meta": {}})
+    assert r.status_code == 415 and r.json()["code"] == "unsupported_media_type"
+
+
+def test_a_depth_part_of_unknown_format_is_415(client, capture):
+    r = client.post(
+        "/v1/classify",
+        data={"meta": _meta(capture)},
+        files={"depth": ("d.jpg", b"\xff\xd8\xff\xe0garbage")},
+    )
+    assert r.status_code == 415
+
+
+@pytest.mark.parametrize(
+    ("mutate", "code", "needle"),
+    [
+        (
+            lambda m: m.update(T_world_gripper=m["T_world_gripper"][:-1]),
+            "invalid_capture",
+            "T_world_gripper holds 11",
+        ),
+        (
+            lambda m: m["T_world_gripper"][3][0].__setitem__(0, 5.0),
+            "invalid_capture",
+            "not a rigid transform",
+        ),
+        (lambda m: m.update(depth_unit="m"), "invalid_capture", "float32"),
+        (lambda m: m["intrinsics"].update(width=100), "invalid_capture", "intrinsics say"),
+        (lambda m: m.pop("intrinsics"), "invalid_meta", "intrinsics"),
+        (lambda m: m.update(region={"radius_m": 0.2, "bottom_m": 0.1}), "empty_region", "region"),
+    ],
+)
+def test_invalid_content_is_422_with_a_stable_code(client, capture, mutate, code, needle):
+    meta = json.loads(_meta(capture))
+    mutate(meta)
+    r = client.post(
+        "/v1/classify",
+        data={"meta": json.dumps(meta)},
+        files={"depth": ("d.npy", _npy(_mm(capture)))},
+    )
+    assert r.status_code == 422, r.text
+    assert r.json()["code"] == code and needle in r.json()["message"]
+
+
+def test_missing_parts_and_bad_json_are_422(client, capture):
+    r = client.post(
+        "/v1/classify", data={"meta": "{not json"}, files={"depth": ("d.npy", _npy(_mm(capture)))}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_meta"
+    r = client.post("/v1/classify", data={"meta": _meta(capture)}, files={"other": ("d.npy", b"1")})
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
+
+
+def test_a_truncated_npy_is_422_and_the_server_keeps_serving(client, capture):
+    data = _npy(_mm(capture))
+    r = client.post(
+        "/v1/classify",
+        data={"meta": _meta(capture)},
+        files={"depth": ("d.npy", data[: len(data) // 2])},
+    )
+    assert r.status_code == 422
+    assert client.get("/v2/health/ready").status_code == 200
+
+
+def test_health_and_model_routes(client, tiny_bundle):
+    assert client.get("/v2/health/live").json()["status"] == "live"
+    assert client.get("/v2/health/ready").json()["status"] == "ready"
+    manifest = client.get("/v1/model").json()
+    assert manifest == json.loads((tiny_bundle / "bundle.json").read_text())
+
+
+def test_a_tampered_bundle_never_becomes_ready_and_names_the_file(tiny_bundle, tmp_path, capture):
+    bad = tmp_path / "bad"
+    shutil.copytree(tiny_bundle, bad)
+    with (bad / "classifier.joblib").open("ab") as f:
+        f.write(b"tampered")
+    with TestClient(create_app(Settings(bundle_dir=bad))) as c:
+        assert c.get("/v2/health/live").status_code == 200
+        r = c.get("/v2/health/ready")
+        assert r.status_code == 503 and "classifier.joblib" in r.json()["message"]
+        r = c.post(
+            "/v1/classify",
+            data={"meta": _meta(capture)},
+            files={"depth": ("d.npy", _npy(_mm(capture)))},
+        )
+        assert r.status_code == 503 and r.json()["code"] == "not_ready"
+
+
+def test_a_bundle_for_another_pipeline_version_is_refused(tiny_bundle, tmp_path):
+    from service.bundle import sha256_file
+
+    bad = tmp_path / "v0"
+    shutil.copytree(tiny_bundle, bad)
+    manifest = json.loads((bad / "bundle.json").read_text())
+    manifest["preprocessing"]["pipeline_version"] = 0
+    (bad / "bundle.json").write_text(json.dumps(manifest))
+    assert sha256_file(bad / "encoder.onnx") == manifest["files"]["encoder.onnx"]
+    with TestClient(create_app(Settings(bundle_dir=bad))) as c:
+        r = c.get("/v2/health/ready")
+        assert r.status_code == 503 and "pipeline version" in r.json()["message"]
+
+
+def test_unknown_route_is_a_json_404(client):
+    r = client.get("/nope")
+    assert r.status_code == 404 and r.json()["code"] == "http_404"
+
+
+def _sphere_points(n=3000, seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    return (0.15 * v / np.linalg.norm(v, axis=1, keepdims=True) + [0.1, 0, -0.4]).astype(np.float32)
+
+
+def test_classify_points_takes_npy_and_ply_and_agrees(client, tmp_path):
+    import open3d as o3d
+
+    pts = _sphere_points()
+    a = client.post("/v1/classify/points", files={"points": ("c.npy", _npy(pts))})
+    assert a.status_code == 200, a.text
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+    o3d.io.write_point_cloud(str(tmp_path / "c.ply"), cloud, write_ascii=False)
+    b = client.post(
+        "/v1/classify/points", files={"points": ("c.ply", (tmp_path / "c.ply").read_bytes())}
+    )
+    assert b.status_code == 200, b.text
+    assert a.json()["n_points_fused"] == b.json()["n_points_fused"] == 3000
+    for k in CLASSES:
+        assert b.json()["probabilities"][k] == pytest.approx(a.json()["probabilities"][k], abs=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("payload", "status", "code"),
+    [
+        (np.zeros((10, 3), np.float32), 422, "empty_point_cloud"),
+        (np.zeros((100, 2), np.float32), 422, "invalid_point_cloud"),
+        (np.zeros((100, 3), np.int32), 422, "invalid_point_cloud"),
+        (b"GIF89a-not-a-cloud", 415, "unsupported_media_type"),
+    ],
+)
+def test_bad_point_clouds_are_refused_with_a_code(client, payload, status, code):
+    data = payload if isinstance(payload, bytes) else _npy(payload)
+    r = client.post("/v1/classify/points", files={"points": ("c.bin", data)})
+    assert r.status_code == status, r.text
+    assert r.json()["code"] == code

@@ -1,0 +1,46 @@
+import numpy as np
+import pytest
+
+from service.errors import InvalidCapture
+from service.pipeline.capture import Intrinsics, validate_capture
+
+INTR = Intrinsics(fx=100.0, fy=100.0, cx=16.0, cy=12.0, width=32, height=24)
+
+
+def _poses(n):
+    return np.tile(np.eye(4), (n, 1, 1))
+
+
+def test_a_fixed_camera_pose_is_broadcast_to_every_frame():
+    cap = validate_capture(np.ones((3, 24, 32), np.float32), INTR, np.eye(4), _poses(3))
+    assert cap.T_world_camera.shape == (3, 4, 4)
+
+
+def test_nan_depth_becomes_invalid_zero():
+    d = np.ones((1, 24, 32), np.float32)
+    d[0, 0, 0] = np.nan
+    cap = validate_capture(d, INTR, np.eye(4), _poses(1))
+    assert cap.depth_m[0, 0, 0] == 0.0 and cap.depth_m[0, 1, 1] == 1.0
+
+
+@pytest.mark.parametrize(
+    ("depth", "Tc", "Tg", "needle"),
+    [
+        (np.ones((2, 24, 32), np.float32), np.eye(4), _poses(3), "T_world_gripper holds 3"),
+        (np.ones((2, 24, 32), np.float32), _poses(3), _poses(2), "T_world_camera holds 3"),
+        (np.ones((2, 20, 32), np.float32), np.eye(4), _poses(2), "intrinsics say 32x24"),
+        (np.ones((24, 32), np.float32), np.eye(4), _poses(1), "[N, H, W]"),
+        (np.ones((1, 24, 32), np.float64), np.eye(4), _poses(1), "float32"),
+        (np.ones((1, 24, 32), np.float32), np.eye(4) * 2, _poses(1), "not a rigid transform"),
+        (np.ones((1, 24, 32), np.float32), np.eye(3), _poses(1), "4x4"),
+    ],
+)
+def test_inconsistent_captures_are_refused_with_a_reason(depth, Tc, Tg, needle):
+    with pytest.raises(InvalidCapture, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        validate_capture(depth, INTR, Tc, Tg)
+
+
+def test_a_reflection_is_not_a_rigid_transform():
+    T = np.diag([1.0, 1.0, -1.0, 1.0])
+    with pytest.raises(InvalidCapture, match="rigid"):
+        validate_capture(np.ones((1, 24, 32), np.float32), INTR, T, _poses(1))
