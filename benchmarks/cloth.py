@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from model_export.garments.hanging import CLASSES, GRASP_MODES, hang_garment, make_item
+from model_export.garments.hanging import GARMENT_CLASSES, GRASP_MODES, hang_garment, make_item
 
 
 def main() -> None:
@@ -21,7 +21,7 @@ def main() -> None:
     args = parser.parse_args()
     hang_garment(make_item("shorts", 999), "random", 0)  # numba compile or cache load
     total_s, n = 0.0, 0
-    for class_name in CLASSES:
+    for class_name in GARMENT_CLASSES:
         times, frames, stretch, verts, settled = [], [], [], 0, 0
         for k in range(args.configs_per_class):
             t0 = time.perf_counter()

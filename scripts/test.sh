@@ -3,7 +3,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh dev
-.venv/bin/ruff check service model_export tests
-.venv/bin/ruff format --check service model_export tests
-.venv/bin/mypy service
+.venv/bin/ruff check service model_export tests benchmarks
+.venv/bin/ruff format --check service model_export tests benchmarks
+.venv/bin/mypy service model_export benchmarks
 .venv/bin/python -m pytest "$@"

@@ -1,17 +1,30 @@
-"""`python -m service`: serve the app with uvicorn, host, port and bundle from Settings."""
+"""`python -m service`: serve the app with uvicorn (host, port and bundle from Settings).
+
+`python -m service openapi` writes the committed OpenAPI document instead.
+"""
+
+import sys
 
 import uvicorn
 
 from service.api.app import create_app
+from service.api.openapi import OPENAPI_PATH, render
 from service.settings import Settings
 
 
-def main() -> None:
+def main(argv: list[str]) -> None:
     settings = Settings()
+    if argv == ["openapi"]:
+        OPENAPI_PATH.parent.mkdir(parents=True, exist_ok=True)
+        OPENAPI_PATH.write_text(render(create_app(settings)))
+        print(f"wrote {OPENAPI_PATH}")
+        return
+    if argv:
+        raise SystemExit("usage: python -m service [openapi]")
     uvicorn.run(
         create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level
     )
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -23,7 +23,8 @@ def tiny_bundle(tmp_path_factory) -> Path:
     import torch
 
     from model_export.bundles.svm import fit_svm
-    from model_export.bundles.write import GARMENT_CLASSES, write_bundle
+    from model_export.bundles.write import write_bundle
+    from model_export.garments.hanging import GARMENT_CLASSES
     from model_export.training.network import KnnNet, NetworkConfig
     from model_export.training.onnx_export import export_encoder
     from service.pipeline.flow import Preprocessing

@@ -8,13 +8,10 @@ import sys
 import time
 
 import httpx
-import numpy as np
 import pytest
 
-from service.api.decode import DepthPart, capture_from_wire
-from service.api.schemas import ClassifyMeta
 from service.bundle import load_bundle
-from service.pipeline.flow import capture_feature, cloud_feature, fuse_capture
+from service.pipeline.flow import classify_cloud, fuse_capture
 from tests.conftest import DEFAULT_BUNDLE, REPO, SAMPLE_CAPTURE
 
 
@@ -99,15 +96,17 @@ def test_a_bad_request_does_not_take_the_server_down(server):
 
 
 @pytest.mark.slow
-def test_offline_feature_path_and_served_path_give_the_same_feature():
+def test_the_offline_path_gives_the_served_answer_bit_for_bit(server):
+    """Training's path (the capture folder read back, fused and classified in-process) and the
+    served path (multipart through uvicorn) give the same cloud size and the same probabilities
+    to the last bit (JSON carries a float64 exactly)."""
     from model_export.sensor.upload import read_wire
 
     bundle = load_bundle(DEFAULT_BUNDLE, threads=1)
     prep = bundle.preprocessing
-    offline, n_offline = capture_feature(read_wire(SAMPLE_CAPTURE), bundle.encoder, prep)
-    meta = ClassifyMeta.model_validate_json((SAMPLE_CAPTURE / "meta.json").read_text())
-    part = DepthPart("depth.npz", (SAMPLE_CAPTURE / "depth.npz").read_bytes())
-    points = fuse_capture(capture_from_wire(meta, [part]), prep)
-    served = cloud_feature(points, bundle.encoder, prep)
-    assert n_offline == points.shape[0]
-    np.testing.assert_array_equal(offline, served)
+    points = fuse_capture(read_wire(SAMPLE_CAPTURE), prep)
+    offline = classify_cloud(points, bundle.encoder, bundle.classifier, prep)
+    served = _post_sample(server).json()
+    assert served["n_points_fused"] == offline.n_points
+    assert served["label"] == offline.label
+    assert served["probabilities"] == offline.probabilities

@@ -17,35 +17,17 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from model_export.bundles.features import encoder_features
 from model_export.bundles.svm import fit_svm
-from model_export.bundles.write import GARMENT_CLASSES, write_bundle
+from model_export.bundles.write import write_bundle
 from model_export.datasets.garment_set import load_set
-from model_export.training.network import KnnNet, NetworkConfig
+from model_export.garments.hanging import GARMENT_CLASSES
+from model_export.training.checkpoint import load_encoder
 from model_export.training.onnx_export import export_encoder
 from model_export.training.train import TrainConfig, evaluate
 from service.pipeline.encoder import OnnxEncoder
-from service.pipeline.flow import Preprocessing, cloud_feature
-
-
-def load_encoder(checkpoint: Path) -> tuple[KnnNet, dict]:
-    """The network from a training checkpoint, and the training state it records."""
-    ckpt = torch.load(checkpoint, weights_only=False, map_location="cpu")
-    names = ckpt["class_names"]
-    net = KnnNet(NetworkConfig(n_classes=len(names)))
-    if "model" in ckpt:
-        net.load_state_dict(ckpt["model"])
-    else:
-        net.encoder.load_state_dict(ckpt["encoder"])
-    return net.eval(), ckpt["state"]
-
-
-def set_features(
-    clouds: list[np.ndarray], encoder: OnnxEncoder, preprocessing: Preprocessing
-) -> np.ndarray:
-    """(S, 512) float32 features of fused clouds, computed as the service computes them."""
-    return np.stack([cloud_feature(c, encoder, preprocessing) for c in clouds])
+from service.pipeline.flow import Preprocessing
 
 
 def main() -> None:
@@ -82,7 +64,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         onnx = export_encoder(net.encoder, Path(tmp) / "encoder.onnx", prep.n_points, prep.k)
         encoder = OnnxEncoder(onnx, threads=2)
-        features = set_features(clouds, encoder, prep)
+        features = encoder_features(clouds, encoder, prep)
         labels = np.array([c.class_name for c in configs])
         groups = np.array([c.item_id for c in configs])
         fit = fit_svm(features, labels, groups)

@@ -39,8 +39,11 @@ def linear_svm(C: float) -> Pipeline:
     )
 
 
-def _group_splits(labels: np.ndarray, groups: np.ndarray, max_splits: int = 10) -> list:
-    """Leave-one-item-out where each class has >= 2 items; otherwise grouped K folds."""
+Split = tuple[np.ndarray, np.ndarray]
+
+
+def item_splits(labels: np.ndarray, groups: np.ndarray, max_splits: int = 10) -> list[Split]:
+    """Leave one item out when there are at most `max_splits` items, else grouped K folds."""
     n_groups = len(np.unique(groups))
     if n_groups <= max_splits:
         return list(LeaveOneGroupOut().split(labels, labels, groups))
@@ -48,21 +51,27 @@ def _group_splits(labels: np.ndarray, groups: np.ndarray, max_splits: int = 10) 
 
 
 def choose_c(
-    features: np.ndarray, labels: np.ndarray, groups: np.ndarray, grid: tuple[float, ...] = C_GRID
+    features: np.ndarray,
+    labels: np.ndarray,
+    splits: list[Split],
+    grid: tuple[float, ...] = C_GRID,
 ) -> tuple[float, dict[float, float]]:
-    """C with the best mean accuracy over folds that hold out whole items."""
-    splits = _group_splits(labels, groups)
+    """The C of `grid` with the best accuracy pooled over the held-out part of every split
+    (train, test index arrays); ties go to the earlier C. A split whose training part lacks a
+    class, or whose test part is empty, is skipped. Returns C and the accuracy of every C."""
+    classes = np.unique(labels)
+    usable = [
+        (tr, te) for tr, te in splits if len(te) and len(np.unique(labels[tr])) == len(classes)
+    ]
     scores: dict[float, float] = {}
     for C in grid:
         correct = total = 0
-        for tr, te in splits:
-            if len(np.unique(labels[tr])) < 2:
-                continue
+        for tr, te in usable:
             model = linear_svm(C).fit(features[tr], labels[tr])
             correct += int((model.predict(features[te]) == labels[te]).sum())
             total += len(te)
         scores[C] = correct / max(total, 1)
-    best = max(grid, key=lambda c: (scores[c], -c))
+    best = grid[int(np.argmax([scores[C] for C in grid]))]
     return best, scores
 
 
@@ -77,8 +86,9 @@ def fit_svm(
     labels : (S,) class names.
     groups : (S,) garment item ids: no item is in both a fold's training and test part.
     """
-    C, scores = choose_c(features, labels, groups, grid)
+    C, scores = choose_c(features, labels, item_splits(labels, groups), grid)
     n_splits = int(min(5, min(len(np.unique(groups[labels == c])) for c in np.unique(labels))))
+    cv: list[Split] | int
     if n_splits >= 2:
         cv = list(StratifiedGroupKFold(n_splits=n_splits).split(features, labels, groups))
     else:

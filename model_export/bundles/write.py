@@ -11,10 +11,9 @@ from typing import Any
 
 import joblib
 
+from model_export.garments.hanging import GARMENT_CLASSES
 from service.bundle import MANIFEST, sha256_file
 from service.pipeline.flow import Preprocessing
-
-GARMENT_CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
 
 
 def git_commit() -> str:

@@ -41,7 +41,7 @@ def _handle(rng: np.random.Generator, x: float, z_low: float, z_high: float, t: 
 def vase(rng: np.random.Generator) -> Mesh:
     """Tall vessel with a belly, a neck and a flared lip, open at the top."""
     h = rng.uniform(1.0, 2.5)
-    base, belly, neck, lip = rng.uniform(0.2, 0.5), rng.uniform(0.4, 0.8), rng.uniform(0.1, 0.35), 0
+    base, belly, neck = rng.uniform(0.2, 0.5), rng.uniform(0.4, 0.8), rng.uniform(0.1, 0.35)
     lip = neck * rng.uniform(1.0, 2.2)
     zb = rng.uniform(0.25, 0.6) * h
     zn = rng.uniform(max(zb + 0.1, 0.65 * h), 0.9 * h)
@@ -103,6 +103,8 @@ def lamp(rng: np.random.Generator) -> Mesh:
     ]
     shade_h, shade_bottom = rng.uniform(0.3, 0.8), rng.uniform(0.3, 0.8)
     kind = rng.integers(3)
+    sr: list[float] | np.ndarray
+    sz: list[float] | np.ndarray
     if kind == 0:
         sr, sz = [shade_bottom, shade_bottom * rng.uniform(0.4, 0.8)], [0, shade_h]
     elif kind == 1:

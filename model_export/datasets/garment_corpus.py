@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from model_export.bundles.write import GARMENT_CLASSES
 from model_export.corpus.meshes import Mesh
 from model_export.corpus.sampling import sample_surface
 from model_export.datasets.replicas import read_manifest
 from model_export.datasets.store import load_mesh
+from model_export.garments.hanging import GARMENT_CLASSES
 from service.pipeline.sampling import normalise_unit_ball
 
 N_POINTS = 2048

@@ -15,11 +15,12 @@ import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from model_export.garments.hanging import CLASSES, hang_garment, make_item
+from model_export.garments.hanging import GARMENT_CLASSES, hang_garment, make_item
 from model_export.sensor.render import frame_and_render
 from service.pipeline.capture import Capture
 from service.pipeline.flow import Preprocessing, fuse_capture
@@ -58,7 +59,7 @@ GRASP_CYCLE = ("random", "lowest", "unfolding")
 def first_batch(items_per_class: int, configs_per_item: int, seed: int) -> list[GarmentConfig]:
     """Unique items per class, each grasped in turn at random, lowest and unfolding points."""
     configs = []
-    for ci, cls in enumerate(CLASSES):
+    for ci, cls in enumerate(GARMENT_CLASSES):
         for i in range(items_per_class):
             item_seed = seed * 100_000 + ci * 1000 + i
             for j in range(configs_per_item):
@@ -91,11 +92,9 @@ def fuse_configs(
 def _save(out: Path, configs: list[GarmentConfig], done: dict[int, np.ndarray]) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp.npz")
+    clouds: dict[str, Any] = {f"cloud_{k}": v for k, v in done.items()}
     np.savez_compressed(
-        tmp,
-        keys=np.array(sorted(done)),
-        configs=json.dumps([asdict(c) for c in configs]),
-        **{f"cloud_{k}": v for k, v in done.items()},
+        tmp, keys=np.array(sorted(done)), configs=json.dumps([asdict(c) for c in configs]), **clouds
     )
     tmp.replace(out)
 

@@ -34,7 +34,7 @@ from model_export.datasets.store import (
     shard_path,
     stored_stats,
 )
-from model_export.garments.hanging import CLASSES
+from model_export.garments.hanging import GARMENT_CLASSES
 
 DATASETS = ("random_grasp", "lowest_point", "unfolding_point")
 MANIFEST_NAME = "manifest.jsonl"
@@ -111,7 +111,7 @@ def replica_configs(dataset: str) -> list[ReplicaConfig]:
     configs: list[ReplicaConfig] = []
     for class_name, n_items in spec.items_per_class:
         for i in range(n_items):
-            item_seed = spec.item_seed_base + 100 * CLASSES.index(class_name) + i
+            item_seed = spec.item_seed_base + 100 * GARMENT_CLASSES.index(class_name) + i
             item_config = 0
             for family, n_sequences in enumerate(families[class_name]):
                 for seq in range(n_sequences):

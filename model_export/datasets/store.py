@@ -18,6 +18,7 @@ import os
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -75,7 +76,7 @@ def stored_vertices(hung: HungGarment) -> np.ndarray:
     return hung.vertices_gripper_m.astype(np.float16)
 
 
-def _savez_atomic(path: Path, **arrays: np.ndarray) -> None:
+def _savez_atomic(path: Path, **arrays: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}.npz")
     np.savez_compressed(tmp, **arrays)
@@ -97,7 +98,7 @@ def synthesise_chunk(root: Path, configs: list[ReplicaConfig]) -> int:
     path = shard_path(root, configs[0])
     if any(shard_path(root, c) != path for c in configs):
         raise ValueError("synthesise_chunk takes the configurations of one shard only")
-    records: dict[int, dict[str, np.ndarray]] = {}
+    records: dict[int, dict[str, Any]] = {}
     if path.exists():
         with np.load(path) as shard:
             for j, k in enumerate(shard["item_config"]):

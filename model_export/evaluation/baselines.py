@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
-from model_export.bundles.build import set_features
+from model_export.bundles.features import encoder_features
 from service.pipeline.encoder import OnnxEncoder
 from service.pipeline.flow import Preprocessing, network_input
 
@@ -111,11 +111,4 @@ def random_encoder_features(
         path = export_encoder(net.encoder, Path(tmp) / "encoder.onnx", preprocessing.n_points,
                               preprocessing.k)  # fmt: skip
         encoder = OnnxEncoder(path, threads=threads)
-    return set_features(clouds, encoder, preprocessing)
-
-
-def encoder_features(
-    clouds: list[np.ndarray], encoder: OnnxEncoder, preprocessing: Preprocessing
-) -> np.ndarray:
-    """(S, 512) float32: the bundle's features, exactly as the service computes them."""
-    return set_features(clouds, encoder, preprocessing)
+    return encoder_features(clouds, encoder, preprocessing)

@@ -22,6 +22,7 @@ import warnings
 from collections import defaultdict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -29,7 +30,7 @@ from tqdm import tqdm
 from model_export.datasets.store import ReplicaConfig, load_mesh, render_config
 from model_export.sensor.render import render_capture
 from model_export.sensor.rig import sample_rig
-from service.errors import PipelineError
+from service.errors import ClientError
 from service.pipeline.capture import Capture
 from service.pipeline.flow import Preprocessing, fuse_capture
 from service.pipeline.segment import Region, segment_frame
@@ -153,7 +154,7 @@ def fuse_config(
     root: Path,
     settings: CaptureSettings,
     preprocessing: Preprocessing,
-) -> dict[str, np.ndarray]:
+) -> dict[str, Any]:
     """Render one configuration as the settings say and fuse it with the service pipeline."""
     started = time.perf_counter()
     c = adapted(config, settings)
@@ -180,7 +181,7 @@ def _work(args: tuple) -> tuple[int, str | None]:
     path = _entry_path(cache_dir, config)
     try:
         entry = fuse_config(config, root, settings, preprocessing)
-    except PipelineError as exc:
+    except ClientError as exc:
         return config.index, f"{config.dataset}/{config.index}: {exc}"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}.npz")

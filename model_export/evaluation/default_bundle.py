@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from model_export.bundles.features import encoder_features
 from model_export.bundles.svm import fit_svm
 from model_export.bundles.write import write_bundle
 from model_export.datasets.garment_set import load_set
-from model_export.evaluation.baselines import encoder_features
 from model_export.evaluation.protocol import score_folds
 from service.bundle import Bundle
 

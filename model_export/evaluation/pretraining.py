@@ -24,10 +24,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from model_export.bundles.build import load_encoder, set_features
-from model_export.bundles.write import GARMENT_CLASSES
+from model_export.bundles.features import encoder_features
 from model_export.datasets.garment_set import load_set
 from model_export.evaluation.protocol import ProtocolResult, leave_one_garment_out
+from model_export.garments.hanging import GARMENT_CLASSES
+from model_export.training.checkpoint import load_encoder
 from model_export.training.network import Encoder, KnnNet, NetworkConfig
 from model_export.training.onnx_export import export_encoder
 from model_export.training.train import TrainConfig, evaluate
@@ -42,7 +43,7 @@ def garment_accuracy(encoder: Encoder, clouds: list[np.ndarray], labels, items) 
     prep = Preprocessing()
     with tempfile.TemporaryDirectory() as tmp:
         onnx = export_encoder(encoder, Path(tmp) / "encoder.onnx", prep.n_points, prep.k)
-        features = set_features(clouds, OnnxEncoder(onnx, threads=2), prep)
+        features = encoder_features(clouds, OnnxEncoder(onnx, threads=2), prep)
     return leave_one_garment_out(features, labels, items, GARMENT_CLASSES)
 
 

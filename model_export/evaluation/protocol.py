@@ -19,8 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from sklearn.metrics import confusion_matrix
 
-from model_export.bundles.svm import C_GRID, linear_svm
+from model_export.bundles.svm import C_GRID, Split, choose_c, linear_svm
 
 
 @dataclass(frozen=True)
@@ -48,22 +49,9 @@ def protocol_folds(labels: np.ndarray, items: np.ndarray) -> list[np.ndarray]:
     return folds
 
 
-def _choose_c(x: np.ndarray, y: np.ndarray, items: np.ndarray, grid: tuple[float, ...]) -> float:
-    folds = protocol_folds(y, items)
-    best, best_acc = grid[0], -1.0
-    for C in grid:
-        correct = total = 0
-        for test in folds:
-            train = ~test
-            if test.sum() == 0 or len(np.unique(y[train])) < len(np.unique(y)):
-                continue
-            model = linear_svm(C).fit(x[train], y[train])
-            correct += int((model.predict(x[test]) == y[test]).sum())
-            total += int(test.sum())
-        acc = correct / max(total, 1)
-        if acc > best_acc:
-            best, best_acc = C, acc
-    return best
+def protocol_splits(labels: np.ndarray, items: np.ndarray) -> list[Split]:
+    """`protocol_folds` as (train, test) index arrays, for `choose_c`."""
+    return [(np.flatnonzero(~f), np.flatnonzero(f)) for f in protocol_folds(labels, items)]
 
 
 def score_folds(
@@ -79,12 +67,9 @@ def score_folds(
     truths, predictions : one (S_r,) array of class names per fold.
     """
     truth, pred = np.concatenate(truths), np.concatenate(predictions)
-    counts = np.zeros((len(classes), len(classes)))
-    for t, p in zip(truth, pred, strict=True):
-        counts[classes.index(t), classes.index(p)] += 1
-    per_row = counts.sum(axis=1)
-    confusion = counts / np.maximum(per_row[:, None], 1)
-    per_class = {c: float(confusion[i, i]) if per_row[i] else float("nan")
+    confusion = confusion_matrix(truth, pred, labels=list(classes), normalize="true")
+    present = set(truth)
+    per_class = {c: float(confusion[i, i]) if c in present else float("nan")
                  for i, c in enumerate(classes)}  # fmt: skip
     fold_mean = float(np.mean([(p == t).mean() for t, p in zip(truths, predictions, strict=True)]))
     return ProtocolResult(
@@ -116,7 +101,8 @@ def leave_one_garment_out(
     truths, predictions, chosen = [], [], []
     for test in protocol_folds(labels, items):
         train = ~test
-        C = _choose_c(features[train], labels[train], items[train], grid)
+        inner = protocol_splits(labels[train], items[train])
+        C, _ = choose_c(features[train], labels[train], inner, grid)
         chosen.append(C)
         predictions.append(
             linear_svm(C).fit(features[train], labels[train]).predict(features[test])

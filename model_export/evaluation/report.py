@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from model_export.evaluation.protocol import ProtocolResult
+from model_export.garments.hanging import GARMENT_CLASSES
 
 PAPER = "paper (real data)"
 OURS = "ours (synthetic replica)"
@@ -51,7 +52,7 @@ PAPER_OVERALL = {"random_grasp": 0.82, "lowest_point": 0.92, "mixed": 0.86}
 
 def paper_numbers() -> dict[str, Any]:
     """The paper's results in the JSON layout of ours."""
-    names = ("pants", "shorts", "shirt", "tshirt", "towel")
+    names = GARMENT_CLASSES
     table_i = {m: {"overall": v[-1], "per_class": dict(zip(names, v[:-1], strict=True))}
                for m, v in PAPER_TABLE_I.items()}  # fmt: skip
 
@@ -87,7 +88,7 @@ def _fmt(x: float | None) -> str:
 
 def table_i(methods: dict[str, ProtocolResult]) -> str:
     """Per-class and overall accuracy of every method beside the paper's Table I."""
-    names = ("pants", "shorts", "shirt", "tshirt", "towel")
+    names = GARMENT_CLASSES
     lines = ["| Source | Method | " + " | ".join(DISPLAY[n] for n in names) + " | Overall |",
              "|---|---|" + "---|" * (len(names) + 1)]  # fmt: skip
     for method, values in PAPER_TABLE_I.items():

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from model_export.bundles.features import encoder_features
 from model_export.datasets.replicas import (
     DATASETS,
     MANIFEST_NAME,
@@ -18,7 +19,6 @@ from model_export.datasets.replicas import (
 )
 from model_export.datasets.store import ReplicaConfig, chunk_tasks, run_tasks
 from model_export.evaluation.baselines import (
-    encoder_features,
     handcrafted_features,
     random_encoder_features,
 )
@@ -39,7 +39,7 @@ from model_export.evaluation.report import (
 from model_export.evaluation.selection import select_configs, stored_only
 from model_export.evaluation.settings import EvaluationSettings
 from model_export.evaluation.transfer import distances_used, paired, sensor_transfer
-from model_export.garments.hanging import CLASSES
+from model_export.garments.hanging import GARMENT_CLASSES
 from service.bundle import load_bundle
 
 EVALUATIONS = {
@@ -108,7 +108,7 @@ def svm_protocols(
     for name, sources in EVALUATIONS.items():
         idx = np.flatnonzero(np.isin(datasets, sources))
         y, g = labels[idx], items[idx]
-        classes = tuple(c for c in CLASSES if c in set(y))
+        classes = tuple(c for c in GARMENT_CLASSES if c in set(y))
         for method, f in features.items():
             tasks.append(delayed(leave_one_garment_out)(f[idx], y, g, classes))
             keys.append((name, method))
@@ -126,7 +126,7 @@ def svm_protocols(
 
 
 def _counts(labels: np.ndarray, items: np.ndarray) -> dict[str, Any]:
-    per_class = {c: len(set(items[labels == c])) for c in CLASSES if (labels == c).any()}
+    per_class = {c: len(set(items[labels == c])) for c in GARMENT_CLASSES if (labels == c).any()}
     return {"configurations": int(len(labels)), "items": len(set(items)),
             "items_per_class": per_class}  # fmt: skip
 
@@ -167,7 +167,7 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
     for name, sources in EVALUATIONS.items():
         idx = np.flatnonzero(np.isin(datasets, sources))
         y, g = labels[idx], items[idx]
-        classes = tuple(c for c in CLASSES if c in set(y))
+        classes = tuple(c for c in GARMENT_CLASSES if c in set(y))
         cnn = depth_cnn_protocol([fused.view_depth_m[i] for i in idx], y, g, classes, cnn_settings)
         results[name]["depth_cnn"] = cnn.result
         cnn_cost += list(zip(cnn.train_s_per_fold, cnn.train_views_per_fold, strict=True))
@@ -271,7 +271,7 @@ def _transfer(
     target = fuse_all(configs, s.replicas_root, s.transfer_target, prep, s.cache_root, s.workers)
     i, j = paired(source, target)
     labels, items = source.labels[i], source.items[i]
-    classes = tuple(c for c in CLASSES if c in set(labels))
+    classes = tuple(c for c in GARMENT_CLASSES if c in set(labels))
     methods = {}
     for name, fn in (
         ("ours", lambda cl: encoder_features(cl, encoder, prep)),

@@ -9,20 +9,22 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from model_export.garments.hanging import CLASSES, GRASP_MODES, hang_garment, make_item  # noqa: E402
+from model_export.garments.hanging import GARMENT_CLASSES, GRASP_MODES, hang_garment, make_item  # noqa: E402
 
 
 def render_preview(path: str, item_seed: int = 0, config_seed: int = 0) -> None:
     """One row per class, one column per grasp mode, two views each; shaded trisurf."""
-    fig = plt.figure(figsize=(2.6 * 2 * len(GRASP_MODES), 3.6 * len(CLASSES)))
-    for r, class_name in enumerate(CLASSES):
+    fig = plt.figure(figsize=(2.6 * 2 * len(GRASP_MODES), 3.6 * len(GARMENT_CLASSES)))
+    for r, class_name in enumerate(GARMENT_CLASSES):
         item = make_item(class_name, item_seed)
         for c, mode in enumerate(GRASP_MODES):
             hung = hang_garment(item, mode, config_seed)
             v = hung.vertices_gripper_m
             for view in range(2):
                 slot = 1 + 2 * (c + r * len(GRASP_MODES)) + view
-                ax = fig.add_subplot(len(CLASSES), 2 * len(GRASP_MODES), slot, projection="3d")
+                ax = fig.add_subplot(
+                    len(GARMENT_CLASSES), 2 * len(GRASP_MODES), slot, projection="3d"
+                )
                 ax.plot_trisurf(v[:, 0], v[:, 1], v[:, 2], triangles=hung.faces, color="#9db8d9",
                                 linewidth=0.0, antialiased=False, shade=True)  # fmt: skip
                 ax.scatter([0], [0], [0], color="red", s=12)

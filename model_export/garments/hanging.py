@@ -17,7 +17,7 @@ from model_export.garments.cloth import settle_hanging as _settle
 from model_export.garments.patterns import Fabric, Pattern, sample_fabric, sample_pattern
 from model_export.garments.sewing import SewnMesh, sew_panels
 
-CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
+GARMENT_CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
 GRASP_MODES = ("random", "lowest", "unfolding")
 TARGET_VERTICES = 2500
 EDGE_LENGTH_RANGE_M = (0.02, 0.025)
@@ -30,7 +30,7 @@ UNFOLDING_LANDMARKS = {
     "towel": ("corner_0", "corner_1", "corner_2", "corner_3"),
 }
 
-__all__ = ["CLASSES", "GRASP_MODES", "GarmentItem", "HungGarment", "SimConfig"]
+__all__ = ["GARMENT_CLASSES", "GRASP_MODES", "GarmentItem", "HungGarment", "SimConfig"]
 __all__ += ["hang_garment", "make_item"]
 
 
@@ -78,9 +78,9 @@ class HungGarment:
 
 def make_item(class_name: str, item_seed: int) -> GarmentItem:
     """Draw one garment of ``class_name``: sizes, proportions, fabric and its rest mesh."""
-    if class_name not in CLASSES:
-        raise ValueError(f"unknown garment class {class_name!r}; expected one of {CLASSES}")
-    rng = np.random.default_rng([item_seed, CLASSES.index(class_name), 0x6A7])
+    if class_name not in GARMENT_CLASSES:
+        raise ValueError(f"unknown garment class {class_name!r}; expected one of {GARMENT_CLASSES}")
+    rng = np.random.default_rng([item_seed, GARMENT_CLASSES.index(class_name), 0x6A7])
     pattern = sample_pattern(class_name, rng)
     fabric = sample_fabric(class_name, rng)
     x, y = pattern.outline_m[:, 0], pattern.outline_m[:, 1]
@@ -158,7 +158,12 @@ def hang_garment(
     if grasp_mode not in GRASP_MODES:
         raise ValueError(f"unknown grasp mode {grasp_mode!r}; expected one of {GRASP_MODES}")
     rng = np.random.default_rng(
-        [config_seed, item.item_seed, CLASSES.index(item.class_name), GRASP_MODES.index(grasp_mode)]
+        [
+            config_seed,
+            item.item_seed,
+            GARMENT_CLASSES.index(item.class_name),
+            GRASP_MODES.index(grasp_mode),
+        ]
     )
     if grasp_mode == "unfolding":
         name = rng.choice(UNFOLDING_LANDMARKS[item.class_name])

@@ -54,6 +54,7 @@ class FrameCaster:
         self._disparity_px_m = intrinsics.fx * baseline_m
         self._shadow, self._full = projector_shadow, full
         self._room_pose: np.ndarray | None = None
+        self._room_frame: tuple[np.ndarray, ...] = ()
         self._columns = np.arange(intrinsics.width, dtype=np.float32)
 
     def _room(self, T_world_camera: np.ndarray):

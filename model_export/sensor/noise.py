@@ -131,6 +131,6 @@ def apply_noise(
         disparity = np.rint(fb_sub / np.maximum(z, np.float32(1e-3)))
         valid &= disparity > 0
         with np.errstate(divide="ignore"):
-            z = fb_sub / disparity
+            z = np.asarray(fb_sub / disparity, dtype=np.float32)
     valid &= (z >= noise.min_range_m) & (z <= noise.max_range_m) & (z > 0)
     return np.where(valid, z, np.float32(0.0))

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
+from service.api.decode import DepthPart, capture_from_wire, parse_meta
+from service.pipeline.capture import Capture
 
 FORMATS = ("npz", "npy", "png")
 UINT16_MAX_MM = 65535
@@ -76,27 +77,11 @@ def write_wire(capture: Capture, out_dir: Path, fmt: str = "npz", depth_unit: st
 
 
 def read_wire(out_dir: Path) -> Capture:
-    """Read a folder written by `write_wire` back into a validated Capture (depth in metres)."""
+    """Read a folder written by `write_wire` back into a validated Capture (depth in metres),
+    through the service's own decoders."""
     out_dir = Path(out_dir)
-    meta = json.loads((out_dir / "meta.json").read_text())
-    if (out_dir / "depth.npz").exists():
-        with np.load(out_dir / "depth.npz") as npz:
-            depth = npz["depth"]
-    elif (out_dir / "depth.npy").exists():
-        depth = np.load(out_dir / "depth.npy")
-    else:
-        pngs = sorted(out_dir.glob("depth_*.png"))
-        depth = np.stack([np.asarray(Image.open(p), dtype=np.uint16) for p in pngs])
-    depth_m = depth_mm_to_m(depth) if meta["depth_unit"] == "mm" else depth.astype(np.float32)
-    k = meta["intrinsics"]
-    intrinsics = Intrinsics(
-        float(k["fx"]),
-        float(k["fy"]),
-        float(k["cx"]),
-        float(k["cy"]),
-        int(k["width"]),
-        int(k["height"]),
-    )
-    return validate_capture(
-        depth_m, intrinsics, np.array(meta["T_world_camera"]), np.array(meta["T_world_gripper"])
-    )
+    meta = parse_meta((out_dir / "meta.json").read_bytes())
+    files = [out_dir / "depth.npz", out_dir / "depth.npy"]
+    found = [f for f in files if f.exists()] or sorted(out_dir.glob("depth_*.png"))
+    parts = [DepthPart(filename=f.name, data=f.read_bytes()) for f in found]
+    return capture_from_wire(meta, parts)

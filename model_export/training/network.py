@@ -8,12 +8,14 @@ import torch
 import torch.nn.functional as F  # noqa: N812  (the PyTorch convention)
 from torch import nn
 
+from service.pipeline.flow import Preprocessing
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
     """Layer sizes from the paper: 731,927 trainable parameters with 55 classes."""
 
-    k: int = 8
+    k: int = Preprocessing.k
     conv_channels: tuple[int, ...] = (32, 128, 512)
     fc_channels: tuple[int, ...] = (256, 128)
     n_classes: int = 55

@@ -8,13 +8,16 @@ from pathlib import Path
 import torch
 
 from model_export.training.network import Encoder
+from service.pipeline.flow import Preprocessing
 
 INPUT_NAMES = ["points", "knn"]
 OUTPUT_NAMES = ["feature"]
 OPSET = 17
 
 
-def export_encoder(encoder: Encoder, path: Path, n_points: int = 1024, k: int = 8) -> Path:
+def export_encoder(
+    encoder: Encoder, path: Path, n_points: int = Preprocessing.n_points, k: int = Preprocessing.k
+) -> Path:
     """Write `encoder` (in eval mode) as ONNX with dynamic batch and point count."""
     encoder = encoder.eval()
     points = torch.zeros(2, n_points, 3, dtype=torch.float32)

@@ -14,6 +14,7 @@ import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -21,6 +22,7 @@ from torch import nn
 from tqdm import tqdm
 
 from model_export.training.network import KnnNet, NetworkConfig
+from service.pipeline.flow import Preprocessing
 from service.pipeline.neighbours import knn_batch
 from service.pipeline.sampling import sample_cloud
 
@@ -33,8 +35,8 @@ class TrainConfig:
     batch_size: int = 32
     lr: float = 1e-3
     betas: tuple[float, float] = (0.9, 0.999)
-    n_points: int = 1024
-    k: int = 8
+    n_points: int = Preprocessing.n_points
+    k: int = Preprocessing.k
     seed: int = 0
     threads: int = 2
     max_minutes: float = 40.0
@@ -96,7 +98,13 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
     loss_fn = nn.NLLLoss()
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / "checkpoint.pt"
-    state = {"epoch": 0, "batch": 0, "samples_seen": 0, "seconds": 0.0, "history": []}
+    state: dict[str, Any] = {
+        "epoch": 0,
+        "batch": 0,
+        "samples_seen": 0,
+        "seconds": 0.0,
+        "history": [],
+    }
     rng_state = None
     if ckpt_path.exists():
         ckpt = torch.load(ckpt_path, weights_only=False)

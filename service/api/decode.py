@@ -1,16 +1,19 @@
-"""Decoding of the wire formats of POST /v1/classify into a validated Capture."""
+"""Decoding of the wire formats (meta JSON, npy, npz, PNG, PLY, PCD) into validated inputs."""
 
 from __future__ import annotations
 
 import io
+import json
 import zipfile
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from PIL import Image
+from pydantic import ValidationError
 
 from service.api.schemas import ClassifyMeta
-from service.errors import InvalidCapture, InvalidPointCloud, PipelineError
+from service.errors import InvalidCapture, InvalidMeta, InvalidPointCloud, UnsupportedMedia
 from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
 from service.pipeline.segment import Region
 
@@ -19,12 +22,7 @@ ZIP_MAGIC = b"PK\x03\x04"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MAX_DECODED_BYTES = 1 << 30
 MAX_PNG_SIDE = 4096
-
-
-class UnsupportedMedia(PipelineError):
-    """A depth part is in none of the accepted formats."""
-
-    code = "unsupported_media_type"
+MAX_META_BYTES = 4 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -118,6 +116,27 @@ def decode_depth(parts: list[DepthPart], depth_unit: str) -> np.ndarray:
     if stack.dtype != np.float32:
         raise InvalidCapture(f"depth_unit 'm' needs float32 depth, got {stack.dtype}.")
     return stack
+
+
+def validation_message(errors: list[Any]) -> str:
+    """The first few pydantic validation errors as one sentence."""
+    parts = []
+    for e in errors[:5]:
+        loc = ".".join(str(x) for x in e.get("loc", ()) if x != "body")
+        parts.append(f"{loc}: {e.get('msg', 'invalid')}" if loc else str(e.get("msg")))
+    return "; ".join(parts) + "."
+
+
+def parse_meta(meta_json: str | bytes) -> ClassifyMeta:
+    """The `meta` part as a validated ClassifyMeta; InvalidMeta says what is wrong."""
+    if len(meta_json) > MAX_META_BYTES:
+        raise InvalidMeta(f"meta is over {MAX_META_BYTES} bytes.")
+    try:
+        return ClassifyMeta.model_validate(json.loads(meta_json))
+    except json.JSONDecodeError as exc:
+        raise InvalidMeta(f"meta is not valid JSON: {exc.msg} at position {exc.pos}.") from exc
+    except ValidationError as exc:
+        raise InvalidMeta("meta is invalid: " + validation_message(list(exc.errors()))) from exc
 
 
 def region_from_meta(meta: ClassifyMeta, default: Region) -> Region:

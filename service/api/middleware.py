@@ -2,35 +2,15 @@
 
 from __future__ import annotations
 
-import json
-from collections.abc import Awaitable, Callable, MutableMapping
-from typing import Any
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-Scope = MutableMapping[str, Any]
-Message = MutableMapping[str, Any]
-Receive = Callable[[], Awaitable[Message]]
-Send = Callable[[Message], Awaitable[None]]
-ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+from service.api.errors import error_response
+from service.errors import BadContentLength, BodyTooLarge, ServiceError, UnsupportedMedia
 
 
-class BodyTooLarge(Exception):
-    """The streamed body passed the cap."""
-
-
-async def _send_error(send: Send, status: int, code: str, message: str) -> None:
-    body = json.dumps({"code": code, "message": message}).encode()
-    await send(
-        {
-            "type": "http.response.start",
-            "status": status,
-            "headers": [
-                (b"content-type", b"application/json"),
-                (b"content-length", str(len(body)).encode()),
-                (b"connection", b"close"),
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": body})
+async def _refuse(scope: Scope, receive: Receive, send: Send, exc: ServiceError) -> None:
+    """Answer before the body is read, and close: the unread body cannot be reused."""
+    await error_response(exc, headers={"connection": "close"})(scope, receive, send)
 
 
 class BodyLimitMiddleware:
@@ -51,28 +31,21 @@ class BodyLimitMiddleware:
         limit = self.max_body_bytes
         if length is not None:
             if not length.isdigit():
-                await _send_error(
-                    send, 400, "bad_content_length", "Content-Length is not a number."
+                await _refuse(
+                    scope, receive, send, BadContentLength("Content-Length is not a number.")
                 )
                 return
             if int(length) > limit:
-                await _send_error(
-                    send,
-                    413,
-                    "body_too_large",
-                    f"the body of {int(length)} bytes is over the limit of {limit} bytes.",
-                )
+                message = f"the body of {int(length)} bytes is over the limit of {limit} bytes."
+                await _refuse(scope, receive, send, BodyTooLarge(message))
                 return
         if scope["path"] in self.multipart_paths:
             ctype = headers.get("content-type", "")
             if not ctype.lower().startswith("multipart/form-data"):
-                await _send_error(
-                    send,
-                    415,
-                    "unsupported_media_type",
-                    f"send multipart/form-data with parts meta and depth, "
-                    f"not {ctype or 'nothing'}.",
+                message = (
+                    f"send multipart/form-data with parts meta and depth, not {ctype or 'nothing'}."
                 )
+                await _refuse(scope, receive, send, UnsupportedMedia(message))
                 return
         received = 0
         response_started = False
@@ -83,7 +56,7 @@ class BodyLimitMiddleware:
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > limit:
-                    raise BodyTooLarge
+                    raise BodyTooLarge(f"the body is over the limit of {limit} bytes.")
             return message
 
         async def tracking_send(message: Message) -> None:
@@ -94,8 +67,6 @@ class BodyLimitMiddleware:
 
         try:
             await self.app(scope, limited_receive, tracking_send)
-        except BodyTooLarge:
+        except BodyTooLarge as exc:
             if not response_started:
-                await _send_error(
-                    send, 413, "body_too_large", f"the body is over the limit of {limit} bytes."
-                )
+                await _refuse(scope, receive, send, exc)

@@ -34,17 +34,13 @@ def document(app: FastAPI) -> dict[str, Any]:
     return schema
 
 
+def install_openapi(app: FastAPI) -> None:
+    """Serve `document(app)` at /openapi.json, built once."""
+    app.openapi_schema = None
+    schema = document(app)
+    app.openapi = lambda: schema  # type: ignore[method-assign]
+
+
 def render(app: FastAPI) -> str:
+    """The document as the committed file holds it."""
     return json.dumps(document(app), indent=2, sort_keys=True) + "\n"
-
-
-def main() -> None:
-    from service.api.app import create_app
-
-    OPENAPI_PATH.parent.mkdir(parents=True, exist_ok=True)
-    OPENAPI_PATH.write_text(render(create_app()))
-    print(f"wrote {OPENAPI_PATH}")
-
-
-if __name__ == "__main__":
-    main()

@@ -6,6 +6,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from service.errors import ERROR_CODES
+from service.pipeline.segment import MAX_BOTTOM_M, MAX_RADIUS_M, MAX_TOP_M
+
 Matrix4 = list[list[float]]
 
 
@@ -25,15 +28,23 @@ class RegionIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    radius_m: float | None = Field(default=None, gt=0, le=1.0, description="Cylinder radius.")
+    radius_m: float | None = Field(
+        default=None, gt=0, le=MAX_RADIUS_M, description="Cylinder radius."
+    )
     top_m: float | None = Field(
-        default=None, ge=-2.5, le=0.5, description="How far the cylinder reaches above the gripper."
+        default=None,
+        ge=-MAX_BOTTOM_M,
+        le=MAX_TOP_M,
+        description="How far the cylinder reaches above the gripper.",
     )
     bottom_m: float | None = Field(
-        default=None, gt=0, le=2.5, description="How far the cylinder reaches below the gripper."
+        default=None,
+        gt=0,
+        le=MAX_BOTTOM_M,
+        description="How far the cylinder reaches below the gripper.",
     )
     gripper_ball_radius_m: float | None = Field(
-        default=None, ge=0, le=1.0, description="Ball around the gripper that is cut away."
+        default=None, ge=0, le=MAX_RADIUS_M, description="Ball around the gripper that is cut away."
     )
 
 
@@ -62,7 +73,10 @@ class ClassifyResponse(BaseModel):
 
 
 class ErrorResponse(BaseModel):
-    code: str = Field(description="Stable machine-readable error code.")
+    code: str = Field(
+        description="Stable machine-readable error code (service.errors).",
+        json_schema_extra={"enum": list(ERROR_CODES)},
+    )
     message: str = Field(description="A human sentence saying what was wrong.")
 
 

@@ -1,6 +1,7 @@
 """The one pipeline: capture -> segment -> fuse -> sample -> neighbours -> encode -> classify.
 
-Training (in model_export) and serving call these same functions.
+Each step is a module of this package; this one composes them. Training (in model_export) and
+serving call these same functions.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from service.pipeline.sampling import sample_cloud
 from service.pipeline.segment import Region, segment_frame
 
 if TYPE_CHECKING:
+    from service.pipeline.classifier import GarmentClassifier
     from service.pipeline.encoder import OnnxEncoder
 
 PIPELINE_VERSION = 1
@@ -30,8 +32,8 @@ class Preprocessing:
 
     n_points: int = 1024
     k: int = 8
-    voxel_size_m: float = 2.0 / 256
-    sdf_trunc_m: float = 3 * 2.0 / 256
+    voxel_size_m: float = FusionConfig.voxel_size_m
+    sdf_trunc_m: float = FusionConfig.sdf_trunc_m
     sampling_seed: int = 0
     min_fused_points: int = 64
     region: Region = field(default_factory=Region)
@@ -135,12 +137,31 @@ def cloud_feature(
     return feature
 
 
-def capture_feature(
-    capture: Capture,
+@dataclass(frozen=True)
+class Prediction:
+    """The answer for one cloud: the top class, every class's probability, the cloud's size."""
+
+    label: str
+    probabilities: dict[str, float]
+    n_points: int
+
+
+def classify_cloud(
+    points: np.ndarray,
     encoder: OnnxEncoder,
+    classifier: GarmentClassifier,
     preprocessing: Preprocessing,
-    region: Region | None = None,
-) -> tuple[np.ndarray, int]:
-    """Offline path: the feature of a capture and the number of fused points."""
-    points = fuse_capture(capture, preprocessing, region)
-    return cloud_feature(points, encoder, preprocessing), int(points.shape[0])
+    timings: Timings | None = None,
+) -> Prediction:
+    """Feature, then class probabilities, of a fused cloud: (M, 3) float32 metres."""
+    timings = timings or Timings()
+    feature = cloud_feature(points, encoder, preprocessing, timings)
+    t = time.perf_counter()
+    proba = classifier.probabilities(feature[None])[0]
+    timings.stage("classify", t)
+    classes = classifier.classes
+    return Prediction(
+        label=classes[int(np.argmax(proba))],
+        probabilities={c: float(p) for c, p in zip(classes, proba, strict=True)},
+        n_points=int(points.shape[0]),
+    )

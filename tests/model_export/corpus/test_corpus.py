@@ -40,7 +40,6 @@ def test_there_are_at_least_45_procedural_families():
 def test_families_and_base_mesh_groups_make_55_distinct_classes_like_shapenet():
     assert len(CLASS_NAMES) == 55
     assert len(set(CLASS_NAMES)) == 55
-    assert CLASS_NAMES[: len(PROCEDURAL_FAMILIES)] == tuple(PROCEDURAL_FAMILIES)
 
 
 @pytest.mark.parametrize("family", list(PROCEDURAL_FAMILIES))

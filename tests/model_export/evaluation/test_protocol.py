@@ -2,15 +2,14 @@ import numpy as np
 
 from model_export.bundles.svm import fit_svm
 from model_export.evaluation.protocol import leave_one_garment_out, protocol_folds
+from model_export.garments.hanging import GARMENT_CLASSES
 from service.pipeline.classifier import GarmentClassifier
-
-CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
 
 
 def _data(separable: bool, seed: int = 0):
     rng = np.random.default_rng(seed)
     labels, items, feats = [], [], []
-    for ci, c in enumerate(CLASSES):
+    for ci, c in enumerate(GARMENT_CLASSES):
         for item in range(3):
             for _ in range(6):
                 labels.append(c)
@@ -25,23 +24,24 @@ def test_each_fold_holds_out_exactly_one_item_per_class():
     folds = protocol_folds(labels, items)
     assert len(folds) == 3
     for test in folds:
-        assert sorted(set(labels[test])) == sorted(CLASSES)
-        assert len(set(items[test])) == len(CLASSES)
+        assert sorted(set(labels[test])) == sorted(GARMENT_CLASSES)
+        assert len(set(items[test])) == len(GARMENT_CLASSES)
     assert np.array_equal(np.sum(folds, axis=0), np.ones(len(labels)))
 
 
 def test_protocol_scores_separable_classes_perfectly_and_noise_near_chance():
     x, y, items = _data(True)
-    good = leave_one_garment_out(x, y, items, CLASSES, grid=(0.1, 1.0))
+    good = leave_one_garment_out(x, y, items, GARMENT_CLASSES, grid=(0.1, 1.0))
     assert good.overall == 1.0
     np.testing.assert_allclose(np.diag(good.confusion), 1.0)
     x, y, items = _data(False, seed=1)
-    bad = leave_one_garment_out(x, y, items, CLASSES, grid=(0.1,))
+    bad = leave_one_garment_out(x, y, items, GARMENT_CLASSES, grid=(0.1,))
     assert bad.overall < 0.5
     np.testing.assert_allclose(bad.confusion.sum(axis=1), 1.0)
 
 
 def test_c_is_chosen_without_ever_fitting_on_the_held_out_items(monkeypatch):
+    import model_export.bundles.svm as svm
     import model_export.evaluation.protocol as protocol
 
     x, y, items = _data(False, seed=2)
@@ -63,9 +63,10 @@ def test_c_is_chosen_without_ever_fitting_on_the_held_out_items(monkeypatch):
         def predict(self, xr):
             return self.model.predict(xr[:, 1:])
 
-    monkeypatch.setattr(protocol, "linear_svm", Recording)
+    monkeypatch.setattr(protocol, "linear_svm", Recording)  # the outer fits
+    monkeypatch.setattr(svm, "linear_svm", Recording)  # the C search's inner fits
     grid = (0.01, 1.0)
-    protocol.leave_one_garment_out(np.hstack([rows, x]), y, items, CLASSES, grid=grid)
+    protocol.leave_one_garment_out(np.hstack([rows, x]), y, items, GARMENT_CLASSES, grid=grid)
     folds = protocol_folds(y, items)
     # Per outer fold: len(grid) x (inner folds) fits for C, then the final fit on the training part.
     per_fold = len(grid) * (len(folds) - 1) + 1
@@ -80,8 +81,8 @@ def test_c_is_chosen_without_ever_fitting_on_the_held_out_items(monkeypatch):
 def test_calibrated_svm_probabilities_follow_the_bundle_class_order():
     x, y, items = _data(True)
     fit = fit_svm(x, y, items, grid=(0.1,))
-    clf = GarmentClassifier(fit.estimator, CLASSES)
+    clf = GarmentClassifier(fit.estimator, GARMENT_CLASSES)
     proba = clf.probabilities(x)
     np.testing.assert_allclose(proba.sum(axis=1), 1.0)
-    predicted = np.array(CLASSES)[proba.argmax(axis=1)]
+    predicted = np.array(GARMENT_CLASSES)[proba.argmax(axis=1)]
     assert (predicted == y).mean() > 0.95

@@ -7,7 +7,7 @@ import pytest
 
 from model_export.garments.cloth import edge_strain
 from model_export.garments.hanging import (
-    CLASSES,
+    GARMENT_CLASSES,
     UNFOLDING_LANDMARKS,
     _fold,
     hang_garment,
@@ -32,7 +32,7 @@ def _edge_face_counts(faces: np.ndarray) -> np.ndarray:
     return np.unique(e, axis=0, return_counts=True)[1]
 
 
-@pytest.mark.parametrize("class_name", CLASSES)
+@pytest.mark.parametrize("class_name", GARMENT_CLASSES)
 @pytest.mark.parametrize("item_seed", [0, 1, 2, 3, 4, 5])
 def test_panels_sew_into_one_mesh_open_only_at_the_openings(class_name, item_seed):
     item = make_item(class_name, item_seed)
@@ -72,7 +72,7 @@ def test_landmarks_lie_on_their_pattern_corners():
 
 
 def test_different_item_seeds_give_different_sizes_within_realistic_ranges():
-    heights = {c: [make_item(c, s).pattern.size_m()[1] for s in range(6)] for c in CLASSES}
+    heights = {c: [make_item(c, s).pattern.size_m()[1] for s in range(6)] for c in GARMENT_CLASSES}
     for class_name, h in heights.items():
         assert len(set(np.round(h, 6))) == 6, class_name
     assert all(0.9 <= h <= 1.1 for h in heights["pants"])

@@ -224,7 +224,7 @@ def test_a_bundle_for_another_pipeline_version_is_refused(tiny_bundle, tmp_path)
 
 def test_unknown_route_is_a_json_404(client):
     r = client.get("/nope")
-    assert r.status_code == 404 and r.json()["code"] == "http_404"
+    assert r.status_code == 404 and r.json()["code"] == "not_found"
 
 
 def _sphere_points(n=3000, seed=0):

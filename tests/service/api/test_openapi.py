@@ -10,7 +10,7 @@ from service.settings import Settings
 def test_committed_openapi_matches_the_app(tiny_bundle):
     app = create_app(Settings(bundle_dir=tiny_bundle))
     assert OPENAPI_PATH.read_text() == render(app), (
-        "openapi/openapi.json is stale: run python -m service.api.openapi"
+        "openapi/openapi.json is stale: run python -m service openapi"
     )
 
 

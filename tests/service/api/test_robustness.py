@@ -10,7 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from service.api.app import create_app
+from service.pipeline.segment import MAX_BOTTOM_M, MAX_RADIUS_M, MAX_TOP_M, Region
 from service.settings import Settings
+from tests.conftest import SAMPLE_CAPTURE
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
@@ -85,17 +87,69 @@ def test_random_bytes_as_depth_or_points_never_cause_a_server_error(client, blob
     assert r.status_code in (415, 422), r.text
 
 
-def test_a_region_too_large_to_fuse_cheaply_is_refused(client):
-    meta = {
-        "intrinsics": {"fx": 1, "fy": 1, "cx": 1, "cy": 1, "width": 4, "height": 4},
-        "depth_unit": "mm",
-        "T_world_camera": np.eye(4).tolist(),
-        "T_world_gripper": [np.eye(4).tolist()],
-        "region": {"radius_m": 4.0},
-    }
+@pytest.fixture(scope="module")
+def sample_every_sixth_frame() -> tuple[dict, bytes]:
+    """The committed sample capture cut to 6 of its 36 frames: real depth that fuses."""
+    meta = json.loads((SAMPLE_CAPTURE / "meta.json").read_text())
+    with np.load(SAMPLE_CAPTURE / "depth.npz") as npz:
+        depth = npz["depth"][::6]
+    meta["T_world_gripper"] = meta["T_world_gripper"][::6]
+    if np.asarray(meta["T_world_camera"]).ndim == 3:
+        meta["T_world_camera"] = meta["T_world_camera"][::6]
+    return meta, _npy(depth)
+
+
+def _post_with_region(client, sample, region) -> tuple[int, dict]:
+    meta, depth = sample
     r = client.post(
         "/v1/classify",
-        data={"meta": json.dumps(meta)},
-        files={"depth": ("d.npy", _npy(np.zeros((1, 4, 4), np.uint16)))},
+        data={"meta": json.dumps({**meta, "region": region})},
+        files={"depth": ("d.npy", depth)},
     )
-    assert r.status_code == 422 and "radius_m" in r.json()["message"]
+    return r.status_code, r.json()
+
+
+region_values = st.floats(-3.0, 3.0, allow_nan=False) | st.none()
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(radius_m=region_values, top_m=region_values, bottom_m=region_values, ball_m=region_values)
+def test_any_region_is_fused_or_refused_with_a_code(
+    client, sample_every_sixth_frame, radius_m, top_m, bottom_m, ball_m
+):
+    region = {"radius_m": radius_m, "top_m": top_m, "bottom_m": bottom_m,
+              "gripper_ball_radius_m": ball_m}  # fmt: skip
+    given_values = {k: v for k, v in region.items() if v is not None}
+    status, body = _post_with_region(client, sample_every_sixth_frame, given_values)
+    full = {**Region().__dict__, **given_values}
+    within_bounds = (
+        0 < full["radius_m"] <= MAX_RADIUS_M
+        and -MAX_BOTTOM_M <= full["top_m"] <= MAX_TOP_M
+        and 0 < full["bottom_m"] <= MAX_BOTTOM_M
+        and 0 <= full["gripper_ball_radius_m"] <= MAX_RADIUS_M
+    )
+    if not within_bounds:
+        assert (status, body["code"]) == (422, "invalid_meta"), body
+    elif full["top_m"] < -full["bottom_m"]:
+        assert (status, body["code"]) == (422, "invalid_capture"), body
+        assert "top_m" in body["message"]
+    else:
+        assert status == 200 or body["code"] in ("empty_region", "empty_point_cloud"), body
+
+
+def test_the_default_region_fuses_the_sample_and_a_region_inside_the_ball_is_empty(
+    client, sample_every_sixth_frame
+):
+    status, body = _post_with_region(client, sample_every_sixth_frame, {})
+    assert status == 200 and body["n_points_fused"] > 1000, body
+    # A cylinder that lies wholly inside the ball cut away around the gripper keeps nothing.
+    region = {"radius_m": 0.01, "top_m": 0.02, "bottom_m": 0.03, "gripper_ball_radius_m": 0.06}
+    status, body = _post_with_region(client, sample_every_sixth_frame, region)
+    assert (status, body["code"]) in ((422, "empty_region"), (422, "empty_point_cloud")), body
+
+
+def test_a_region_too_large_to_fuse_cheaply_is_refused(client, sample_every_sixth_frame):
+    status, body = _post_with_region(client, sample_every_sixth_frame, {"radius_m": 4.0})
+    assert status == 422 and body["code"] == "invalid_meta" and "radius_m" in body["message"]

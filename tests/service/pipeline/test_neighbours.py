@@ -34,9 +34,14 @@ def test_knn_puts_the_point_first_even_among_duplicates():
     assert np.array_equal(idx[:, 0], np.arange(10))
 
 
-def test_knn_batch_stacks_per_cloud_indices():
+def test_knn_batch_finds_each_clouds_own_nearest_points_by_brute_force():
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(3, 50, 3)).astype(np.float32)
+    pts[1] *= 10.0  # a cloud of another scale: indices must stay within each cloud
     out = knn_batch(pts, 8)
     assert out.shape == (3, 50, 8) and out.dtype == np.int64
-    assert np.array_equal(out[1], knn_indices(pts[1], 8))
+    for cloud, idx in zip(pts, out, strict=True):
+        d = np.linalg.norm(cloud[:, None, :] - cloud[None, :, :], axis=2)
+        want = np.sort(d, axis=1)[:, :8]
+        np.testing.assert_allclose(np.take_along_axis(d, idx, axis=1), want, atol=1e-5)
+        assert np.array_equal(idx[:, 0], np.arange(50))

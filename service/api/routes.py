@@ -1,0 +1,109 @@
+"""The routes: health and model information, and the two classification routes."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, File, Form, UploadFile
+
+from service.api.decode import (
+    MAX_META_BYTES,
+    DepthPart,
+    capture_from_wire,
+    decode_points,
+    parse_meta,
+    region_from_meta,
+)
+from service.api.dependencies import ReadyBundle, WorkerSlot
+from service.api.errors import RESPONSES
+from service.api.schemas import ClassifyResponse, HealthResponse
+from service.bundle import Bundle
+from service.errors import EmptyPointCloud
+from service.pipeline.flow import Timings, classify_cloud, fuse_capture
+
+health_routes = APIRouter()
+classify_routes = APIRouter()
+NOT_READY: dict[int | str, dict[str, Any]] = {503: RESPONSES[503]}
+
+
+@health_routes.get("/v2/health/live", response_model=HealthResponse)
+def live() -> HealthResponse:
+    return HealthResponse(status="live")
+
+
+@health_routes.get("/v2/health/ready", response_model=HealthResponse, responses=NOT_READY)
+def ready(bundle: ReadyBundle) -> HealthResponse:
+    return HealthResponse(status="ready", detail=bundle.bundle_id)
+
+
+@health_routes.get("/v1/model", responses=NOT_READY)
+def model(bundle: ReadyBundle) -> dict[str, Any]:
+    """The bundle's manifest: classes, preprocessing, provenance and file hashes."""
+    return bundle.manifest
+
+
+@classify_routes.post("/v1/classify", response_model=ClassifyResponse, responses=RESPONSES)
+def classify(
+    bundle: ReadyBundle,
+    _slot: WorkerSlot,
+    meta: Annotated[
+        str | UploadFile,
+        Form(description="JSON object (a field or a file part); schema ClassifyMeta."),
+    ],
+    depth: Annotated[
+        list[UploadFile],
+        File(description="One .npy/.npz [N,H,W] stack, or N 16-bit PNG frames."),
+    ],
+) -> ClassifyResponse:
+    """Classify the garment in one wrist turn of depth frames."""
+    t0 = time.perf_counter()
+    timings = Timings()
+    raw = meta if isinstance(meta, str) else meta.file.read(MAX_META_BYTES + 1)
+    parsed = parse_meta(raw)
+    parts = [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]
+    capture = capture_from_wire(parsed, parts)
+    region = region_from_meta(parsed, bundle.preprocessing.region)
+    timings.stage("decode", t0)
+    points = fuse_capture(capture, bundle.preprocessing, region, timings)
+    return _answer(bundle, points, timings, t0)
+
+
+@classify_routes.post("/v1/classify/points", response_model=ClassifyResponse, responses=RESPONSES)
+def classify_points(
+    bundle: ReadyBundle,
+    _slot: WorkerSlot,
+    points: Annotated[
+        UploadFile,
+        File(
+            description="A cloud fused elsewhere: .npy (M, 3) float metres, PLY or PCD, in "
+            "a gravity-aligned frame (z up), e.g. the gripper's position with world axes."
+        ),
+    ],
+) -> ClassifyResponse:
+    """Classify a point cloud that was fused elsewhere."""
+    t0 = time.perf_counter()
+    timings = Timings()
+    cloud = decode_points(DepthPart(points.filename or "points", points.file.read()))
+    if cloud.shape[0] < bundle.preprocessing.min_fused_points:
+        raise EmptyPointCloud(
+            f"the cloud has {cloud.shape[0]} valid points; at least "
+            f"{bundle.preprocessing.min_fused_points} are needed."
+        )
+    timings.stage("decode", t0)
+    return _answer(bundle, cloud, timings, t0)
+
+
+def _answer(bundle: Bundle, points: np.ndarray, timings: Timings, t0: float) -> ClassifyResponse:
+    prediction = classify_cloud(
+        points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings
+    )
+    timings.ms["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
+    return ClassifyResponse(
+        label=prediction.label,
+        probabilities=prediction.probabilities,
+        bundle_id=bundle.bundle_id,
+        n_points_fused=prediction.n_points,
+        timings_ms=timings.ms,
+    )
