@@ -66,7 +66,7 @@ def classify(
     capture = capture_from_wire(parsed, parts)
     region = region_from_meta(parsed, bundle.preprocessing.region)
     timings.stage("decode", t0)
-    points = fuse_capture(capture, bundle.preprocessing, region, timings)
+    points = fuse_capture(capture, bundle.preprocessing, region, timings, parsed.floor_z_m)
     return _answer(bundle, points, timings, t0)
 
 

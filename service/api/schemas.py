@@ -62,6 +62,13 @@ class ClassifyMeta(BaseModel):
     )
     T_world_gripper: list[Matrix4] = Field(description="One 4x4 row-major pose per frame.")
     region: RegionIn | None = None
+    floor_z_m: float | None = Field(
+        default=None,
+        ge=-100.0,
+        le=100.0,
+        description="World height of the floor, metres, if known: nothing on or below it is "
+        "fused. Without it the floor, table tops and walls inside the region are detected.",
+    )
 
 
 class ClassifyResponse(BaseModel):

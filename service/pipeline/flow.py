@@ -18,6 +18,7 @@ from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_pose
 from service.pipeline.neighbours import knn_indices
 from service.pipeline.sampling import sample_cloud
 from service.pipeline.segment import Region, segment_frame
+from service.pipeline.support import SupportSettings, cut_support, find_support_planes
 
 if TYPE_CHECKING:
     from service.pipeline.classifier import GarmentClassifier
@@ -37,6 +38,7 @@ class Preprocessing:
     sampling_seed: int = 0
     min_fused_points: int = 64
     region: Region = field(default_factory=Region)
+    support: SupportSettings = field(default_factory=SupportSettings)
     pipeline_version: int = PIPELINE_VERSION
 
     @property
@@ -50,7 +52,8 @@ class Preprocessing:
     def from_dict(cls, raw: dict[str, Any]) -> Preprocessing:
         raw = dict(raw)
         region = Region(**raw.pop("region", {}))
-        return cls(region=region, **raw)
+        support = SupportSettings(**raw.pop("support", {}))
+        return cls(region=region, support=support, **raw)
 
 
 @dataclass
@@ -70,8 +73,11 @@ def fuse_capture(
     preprocessing: Preprocessing,
     region: Region | None = None,
     timings: Timings | None = None,
+    floor_z_m: float | None = None,
 ) -> np.ndarray:
-    """Segment every frame and fuse the crops into one cloud.
+    """Segment every frame, cut away support planes (floor, table, wall) and fuse the crops.
+
+    floor_z_m : the floor's world height when the client knows it (else it is searched for).
 
     Returns
     -------
@@ -86,12 +92,15 @@ def fuse_capture(
             capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True
         )
     ]
+    t = timings.stage("segment", t)
+    planes = find_support_planes(crops, floor_z_m, preprocessing.support)
+    crops = [cut_support(c, planes, preprocessing.support.margin_m) for c in crops]
     if all(c is None for c in crops):
         raise EmptyRegion(
-            "no valid depth pixel lies inside the region below the gripper; check the poses, "
-            "the depth unit and the region."
+            "no valid depth pixel lies inside the region below the gripper (or all of them lie "
+            "on the floor, a table or a wall); check the poses, the depth unit and the region."
         )
-    t = timings.stage("segment", t)
+    t = timings.stage("support", t)
     T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
     points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
     timings.stage("fuse", t)

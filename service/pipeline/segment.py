@@ -52,11 +52,19 @@ class Region:
 
 @dataclass(frozen=True)
 class Crop:
-    """A segmented depth crop: pixels outside the region are 0, intrinsics moved to the crop."""
+    """A segmented depth crop: pixels outside the region are 0, intrinsics moved to the crop.
+
+    rows, cols : (K,) int64 crop pixels kept; points_m : (K, 3) float32, metres, their points
+    with world axes and the origin at `origin_m` (the gripper, (3,) float64 world).
+    """
 
     depth_m: np.ndarray
     intrinsics: Intrinsics
     n_valid: int
+    rows: np.ndarray
+    cols: np.ndarray
+    points_m: np.ndarray
+    origin_m: np.ndarray
 
 
 def _region_corners_world(p_gripper_world: np.ndarray, region: Region) -> np.ndarray:
@@ -151,4 +159,12 @@ def segment_frame(
         width=u1 - u0,
         height=v1 - v0,
     )
-    return Crop(depth_m=masked, intrinsics=crop_intr, n_valid=int(keep.sum()))
+    return Crop(
+        depth_m=masked,
+        intrinsics=crop_intr,
+        n_valid=int(keep.sum()),
+        rows=vv[keep],
+        cols=uu[keep],
+        points_m=d[keep],
+        origin_m=p_gripper.astype(np.float64),
+    )

@@ -1,0 +1,170 @@
+"""Support planes: a floor, table top or wall that reaches into the region is found and cut away.
+
+The region below the gripper is a cylinder; a camera mounted high, a garment held low or a cell
+with a wall close by puts the floor, a table or the wall inside it, and fusion would take them
+for cloth. Between segmentation and fusion, the segmented points of a few frames (world axes,
+z up) are searched for:
+
+- horizontal planes (floor, table top): a peak of the height histogram that holds a large share
+  of the points and spreads wide in both horizontal directions, which hanging cloth never does;
+- vertical planes (walls, a table's side): a 2-point RANSAC line in the horizontal plane, far
+  from the wrist axis (a hanging garment's own flat parts pass near the axis, below its grasp).
+
+Every pixel within `margin_m` of a found plane, on it or behind it (below the floor, beyond the
+wall) is dropped from its crop. A client that knows its floor sends `floor_z_m`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from service.pipeline.segment import Crop
+
+
+@dataclass(frozen=True)
+class SupportSettings:
+    """How support planes are searched for; lengths in metres, shares of the pooled points."""
+
+    enabled: bool = True
+    frames: int = 6
+    max_points: int = 20000
+    bin_m: float = 0.01
+    min_share: float = 0.08
+    peak_over_median: float = 4.0
+    min_extent_m: float = 0.25
+    wall_min_axis_distance_m: float = 0.15
+    wall_min_height_m: float = 0.3
+    inlier_m: float = 0.012
+    margin_m: float = 0.02
+    ransac_iterations: int = 200
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plane normal . p = offset (world frame, metres); normal points to the garment's side."""
+
+    normal: tuple[float, float, float]
+    offset: float
+    kind: str  # "floor" (nothing below it is kept), "horizontal" or "vertical"
+
+
+def _pooled_points(crops: list[Crop | None], s: SupportSettings) -> np.ndarray:
+    """(P, 3) float64 world points of up to `s.frames` evenly spaced crops, at most max_points."""
+    present = [c for c in crops if c is not None]
+    if not present:
+        return np.zeros((0, 3))
+    picks = np.unique(np.linspace(0, len(present) - 1, min(s.frames, len(present))).astype(int))
+    points = np.concatenate([present[i].points_m + present[i].origin_m for i in picks])
+    if len(points) > s.max_points:
+        rng = np.random.default_rng(s.seed)
+        points = points[np.sort(rng.choice(len(points), s.max_points, replace=False))]
+    return points
+
+
+def _spread(values: np.ndarray) -> float:
+    lo, hi = np.percentile(values, [5, 95])
+    return float(hi - lo)
+
+
+def _horizontal_planes(points: np.ndarray, s: SupportSettings) -> list[Plane]:
+    z = points[:, 2]
+    edges = np.arange(z.min(), z.max() + 2 * s.bin_m, s.bin_m)
+    counts, _ = np.histogram(z, edges)
+    window = np.convolve(counts, np.ones(3), mode="same")
+    busy = window[window > 0]
+    floor = max(s.min_share * len(z), s.peak_over_median * float(np.median(busy)))
+    planes: list[Plane] = []
+    for _ in range(2):
+        peak = int(np.argmax(window))
+        if window[peak] < floor:
+            break
+        window[max(peak - 3, 0) : peak + 4] = 0
+        centre = 0.5 * (edges[peak] + edges[peak + 1])
+        slab = points[np.abs(z - centre) < 1.5 * s.bin_m]
+        if _spread(slab[:, 0]) < s.min_extent_m or _spread(slab[:, 1]) < s.min_extent_m:
+            continue
+        planes.append(Plane((0.0, 0.0, 1.0), float(np.median(slab[:, 2])), "horizontal"))
+    if planes:
+        lowest = min(planes, key=lambda p: p.offset)
+        planes = [replace(p, kind="floor") if p is lowest else p for p in planes]
+    return planes
+
+
+def _vertical_planes(points: np.ndarray, axis_xy: np.ndarray, s: SupportSettings) -> list[Plane]:
+    xy = points[:, :2] - axis_xy
+    far = np.hypot(xy[:, 0], xy[:, 1]) > s.wall_min_axis_distance_m
+    if far.sum() < s.min_share * len(points):
+        return []
+    cand_xy, cand_z = xy[far], points[far, 2]
+    rng = np.random.default_rng(s.seed)
+    pairs = rng.integers(0, len(cand_xy), (s.ransac_iterations, 2))
+    direction = cand_xy[pairs[:, 1]] - cand_xy[pairs[:, 0]]
+    length = np.hypot(direction[:, 0], direction[:, 1])
+    ok = length > 0.05
+    if not ok.any():
+        return []
+    normals = np.stack([-direction[ok, 1], direction[ok, 0]], axis=1) / length[ok, None]
+    offsets = np.einsum("ij,ij->i", normals, cand_xy[pairs[ok, 0]])
+    probe = cand_xy[rng.choice(len(cand_xy), min(2000, len(cand_xy)), replace=False)]
+    support = (np.abs(probe @ normals.T - offsets) < s.inlier_m).sum(axis=0)
+    best = int(np.argmax(support))
+    normal, offset = normals[best], float(offsets[best])
+    inliers = np.abs(cand_xy @ normal - offset) < s.inlier_m
+    if inliers.sum() < s.min_share * len(points) or abs(offset) < s.wall_min_axis_distance_m:
+        return []
+    along = cand_xy[inliers] @ np.array([-normal[1], normal[0]])
+    if _spread(cand_z[inliers]) < s.wall_min_height_m or _spread(along) < s.min_extent_m:
+        return []
+    if offset > 0:  # the axis (origin of xy) must lie on the positive side
+        normal, offset = -normal, -offset
+    world_offset = offset + float(normal @ axis_xy)
+    return [Plane((float(normal[0]), float(normal[1]), 0.0), world_offset, "vertical")]
+
+
+def find_support_planes(
+    crops: list[Crop | None], floor_z_m: float | None, settings: SupportSettings
+) -> list[Plane]:
+    """The floor, table tops and walls among the segmented points of a capture.
+
+    Parameters
+    ----------
+    crops : the segmented frames (None where a frame kept nothing).
+    floor_z_m : the floor's height in the world frame when the client knows it, else None.
+    """
+    planes = [] if floor_z_m is None else [Plane((0.0, 0.0, 1.0), float(floor_z_m), "floor")]
+    if not settings.enabled:
+        return planes
+    points = _pooled_points(crops, settings)
+    if len(points) < 100:
+        return planes
+    found = _horizontal_planes(points, settings)
+    if floor_z_m is not None:
+        found = [replace(p, kind="horizontal") for p in found]
+    axis_xy = np.mean([c.origin_m[:2] for c in crops if c is not None], axis=0)
+    return planes + found + _vertical_planes(points, axis_xy, settings)
+
+
+def cut_support(crop: Crop | None, planes: list[Plane], margin_m: float) -> Crop | None:
+    """The crop without the pixels on (within margin_m) or behind any of the planes."""
+    if crop is None or not planes:
+        return crop
+    world = crop.points_m + crop.origin_m
+    keep = np.ones(len(world), dtype=bool)
+    for plane in planes:
+        height = world @ np.asarray(plane.normal) - plane.offset
+        if plane.kind == "horizontal":
+            keep &= np.abs(height) > margin_m
+        else:
+            keep &= height > margin_m
+    if keep.all():
+        return crop
+    if not keep.any():
+        return None
+    depth = np.zeros_like(crop.depth_m)
+    rows, cols = crop.rows[keep], crop.cols[keep]
+    depth[rows, cols] = crop.depth_m[rows, cols]
+    return replace(crop, depth_m=depth, n_valid=int(keep.sum()), rows=rows, cols=cols,
+                   points_m=crop.points_m[keep])  # fmt: skip
