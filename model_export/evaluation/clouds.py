@@ -34,6 +34,7 @@ from service.errors import ClientError
 from service.pipeline.capture import Capture
 from service.pipeline.flow import Preprocessing, fuse_capture
 from service.pipeline.segment import Region, segment_frame
+from service.pipeline.support import SupportSettings, cut_support, find_support_planes
 
 DEFAULT_CACHE = Path("data/cache/fused")
 
@@ -49,6 +50,7 @@ _RENDER_SOURCES = (
     "service/pipeline/segment.py",
     "service/pipeline/fusion.py",
     "service/pipeline/flow.py",
+    "service/pipeline/support.py",
 )
 
 
@@ -115,7 +117,9 @@ def render_at_distance(config: ReplicaConfig, root: Path, distance_m: float) -> 
     return render_capture(vertices, faces, rig, rng), rig.distance_m
 
 
-def view_crops(capture: Capture, region: Region, crop_px: int) -> np.ndarray:
+def view_crops(
+    capture: Capture, region: Region, crop_px: int, support: SupportSettings | None = None
+) -> np.ndarray:
     """Every view's segmented depth, cropped square around the garment and resized.
 
     Returns
@@ -124,10 +128,16 @@ def view_crops(capture: Capture, region: Region, crop_px: int) -> np.ndarray:
     NaN where no garment pixel is (a whole view is NaN when the region is empty there).
     """
     out = np.full((capture.n_frames, crop_px, crop_px), np.nan, dtype=np.float16)
-    for i, (d, Tc, Tg) in enumerate(
-        zip(capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True)
-    ):
-        crop = segment_frame(d, capture.intrinsics, Tc, Tg, region)
+    crops = [
+        segment_frame(d, capture.intrinsics, Tc, Tg, region)
+        for d, Tc, Tg in zip(
+            capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True
+        )
+    ]
+    # The same support planes as fusion cuts (none in a clear cell).
+    support = support or SupportSettings()
+    planes = find_support_planes(crops, None, support)
+    for i, crop in enumerate(cut_support(c, planes, support.margin_m) for c in crops):
         if crop is None:
             continue
         vv, uu = np.nonzero(crop.depth_m > 0)
@@ -165,7 +175,7 @@ def fuse_config(
     rendered = time.perf_counter()
     points = fuse_capture(capture, preprocessing)
     fused = time.perf_counter()
-    crops = view_crops(capture, preprocessing.region, settings.crop_px)
+    crops = view_crops(capture, preprocessing.region, settings.crop_px, preprocessing.support)
     return {
         "points_gravity_m": points.astype(np.float16),
         "view_depth_m": crops,

@@ -22,6 +22,7 @@ OURS = "ours (synthetic replica)"
 DISPLAY = {"pants": "Pants", "shorts": "Shorts", "shirt": "Shirts", "tshirt": "T-shirts",
            "towel": "Towels"}  # fmt: skip
 METHODS = {
+    "ours_bundle": "Ours: the shipped default bundle",
     "ours": "Ours: pretrained k-NN encoder + SVM",
     "fpfh": "FPFH (mean+std pooled) + SVM",
     "d2": "D2 shape distribution + SVM",
@@ -118,7 +119,9 @@ def overall_table(dataset: str, methods: dict[str, ProtocolResult]) -> str:
     return "\n".join(lines)
 
 
-def plot_confusions(dataset: str, methods: dict[str, ProtocolResult], path: Path) -> Path:
+def plot_confusions(
+    dataset: str, methods: dict[str, ProtocolResult], path: Path, title: str | None = None
+) -> Path:
     """One row-normalised confusion matrix per method, ours first."""
     import matplotlib
 
@@ -137,7 +140,7 @@ def plot_confusions(dataset: str, methods: dict[str, ProtocolResult], path: Path
         ax.set_title(f"{METHODS[key]}\noverall {r.overall:.2f}", fontsize=7)
         ax.set_xlabel("predicted", fontsize=7)
         ax.set_ylabel("true", fontsize=7)
-    fig.suptitle(f"{dataset}: {OURS}, leave-one-garment-out", fontsize=9)
+    fig.suptitle(title or f"{dataset}: {OURS}, leave-one-garment-out", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

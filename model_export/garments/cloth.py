@@ -114,6 +114,51 @@ def build_cloth(mesh: SewnMesh, fabric: Fabric) -> ClothModel:
     )
 
 
+def cloth_from_rest_shape(vertices_m: np.ndarray, faces: np.ndarray, fabric: Fabric) -> ClothModel:
+    """The solver's constraints for a 3-D rest shape: edge lengths and masses from the shape,
+    cross-edge bending towards flat (the two triangles unfolded about their shared edge)."""
+    faces = faces.astype(np.int64)
+    tri = vertices_m[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    mass = np.zeros(len(vertices_m))
+    np.add.at(mass, faces.ravel(), np.repeat(area / 3.0, 3) * fabric.density_kg_per_m2)
+    mass = np.maximum(mass, 1e-6)
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    opposite = np.concatenate([faces[:, 2], faces[:, 0], faces[:, 1]])
+    edges, slot = np.unique(np.sort(half, axis=1), axis=0, return_inverse=True)
+    slot = slot.ravel()
+    rest = np.linalg.norm(vertices_m[edges[:, 0]] - vertices_m[edges[:, 1]], axis=1)
+    order = np.argsort(slot, kind="stable")
+    paired = np.flatnonzero(slot[order][1:] == slot[order][:-1])
+    e = edges[slot[order][paired]]
+    a, b = opposite[order[paired]], opposite[order[paired + 1]]
+    p, q = vertices_m[e[:, 0]], vertices_m[e[:, 1]]
+    axis = (q - p) / np.linalg.norm(q - p, axis=1, keepdims=True)
+
+    def along_and_height(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = x - p
+        t = np.sum(r * axis, axis=1)
+        return t, np.linalg.norm(r - t[:, None] * axis, axis=1)
+
+    ta, ha = along_and_height(vertices_m[a])
+    tb, hb = along_and_height(vertices_m[b])
+    n = len(vertices_m)
+    # Distinct far-apart uv: no pair is excused from self-collision for being close at rest
+    # (remeshed edges are longer than the contact distance).
+    uv = np.column_stack([np.arange(n, dtype=np.float64), np.zeros(n)])
+    return ClothModel(
+        mass_kg=mass,
+        edges=edges.astype(np.int64),
+        edge_rest_m=rest,
+        bend_pairs=np.column_stack([a, b]).astype(np.int64),
+        bend_rest_m=np.hypot(ta - tb, ha + hb),
+        bend_compliance_m_per_n=np.full(len(a), fabric.bending_compliance_m_per_n),
+        uv_m=uv,
+        panel=np.zeros(n, dtype=np.int64),
+        friction=fabric.friction,
+    )
+
+
 def geodesic_from(model: ClothModel, vertex: int) -> np.ndarray:
     """(V,) rest distance along the cloth from ``vertex``, metres (edges and bending shortcuts)."""
     n = len(model.mass_kg)

@@ -92,7 +92,7 @@ def make_item(class_name: str, item_seed: int) -> GarmentItem:
     return GarmentItem(class_name, item_seed, pattern, mesh, fabric, build_cloth(mesh, fabric))
 
 
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
     q = rng.normal(size=4)
     w, x, y, z = q / np.linalg.norm(q)
     return np.array([
@@ -124,17 +124,17 @@ def _fold(x: np.ndarray, rng: np.random.Generator, radius_m: float) -> np.ndarra
     return out
 
 
-def _start_pose(item: GarmentItem, pin: int, rng: np.random.Generator, crumple: bool) -> np.ndarray:
+def start_pose(item: GarmentItem, pin: int, rng: np.random.Generator, crumple: bool) -> np.ndarray:
     """(V, 3) world positions, pin at the origin: the rest mesh, maybe folded, turned at random."""
     x = item.rest_vertices_m.copy()
     if crumple:
         for _ in range(int(rng.integers(1, 4))):
             x = _fold(x, rng, radius_m=0.02)
-    x = x @ _random_rotation(rng).T
+    x = x @ random_rotation(rng).T
     return x - x[pin]
 
 
-def _area_weighted_vertex(item: GarmentItem, rng: np.random.Generator) -> int:
+def area_weighted_vertex(item: GarmentItem, rng: np.random.Generator) -> int:
     mass = item.cloth.mass_kg
     return int(rng.choice(len(mass), p=mass / mass.sum()))
 
@@ -169,8 +169,8 @@ def hang_garment(
         name = rng.choice(UNFOLDING_LANDMARKS[item.class_name])
         pin = item.mesh.landmarks[str(name)]
     else:
-        pin = _area_weighted_vertex(item, rng)
-    x = _start_pose(item, pin, rng, crumple=grasp_mode != "unfolding" and rng.random() < 0.5)
+        pin = area_weighted_vertex(item, rng)
+    x = start_pose(item, pin, rng, crumple=grasp_mode != "unfolding" and rng.random() < 0.5)
     x, n_frames, settled = _settle(item.cloth, x, pin, sim)
     if grasp_mode == "lowest":
         pin = int(np.argmin(x[:, 2]))

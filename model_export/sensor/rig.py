@@ -36,6 +36,7 @@ class SensorRig:
     distance_m is the camera's horizontal distance from the wrist axis; the camera looks at the
     point aim_below_gripper_m below the grasp point on the axis. mount "fixed" gives one camera
     pose for every frame; "arm" a pose per frame, jittered by arm_jitter_m and arm_jitter_rad.
+    roll_rad turns the camera about its optical axis (a mount that is not level).
     """
 
     n_views: int = 36
@@ -55,6 +56,7 @@ class SensorRig:
     wrist_start_rad: float = 0.0
     camera_azimuth_rad: float = 0.0
     grip_xy_m: tuple[float, float] = (0.0, 0.0)
+    roll_rad: float = 0.0
     scene: SceneLayout = field(default_factory=SceneLayout)
     noise: SensorNoise = field(default_factory=SensorNoise)
 
@@ -171,7 +173,10 @@ def _look_at(eye_m: np.ndarray, aim_m: np.ndarray) -> np.ndarray:
 
 def _nominal_T_stage_camera(rig: SensorRig) -> np.ndarray:
     eye = np.array([rig.distance_m, 0.0, rig.camera_height_m])
-    return _look_at(eye, np.array([0.0, 0.0, rig.gripper_height_m - rig.aim_below_gripper_m]))
+    T = _look_at(eye, np.array([0.0, 0.0, rig.gripper_height_m - rig.aim_below_gripper_m]))
+    if rig.roll_rad:
+        T[:3, :3] = T[:3, :3] @ _rotation_z(np.array(rig.roll_rad))
+    return T
 
 
 def in_view(rig: SensorRig, points_stage_m: np.ndarray, margin_px: float = 4.0) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,33 +32,57 @@ class DepthPart:
     data: bytes
 
 
-def _load_npy(data: bytes) -> np.ndarray:
+def _check_npy_header(data: bytes, what: str) -> None:
+    """Refuse an .npy whose header promises more bytes than the part holds, before any array
+    of that size is allocated."""
+    buf = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(buf)
+        read = (
+            np.lib.format.read_array_header_1_0
+            if version == (1, 0)
+            else np.lib.format.read_array_header_2_0
+        )
+        shape, _, dtype = read(buf)
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
+        raise InvalidCapture(f"the {what} has no readable .npy header: {exc}") from exc
+    if dtype.hasobject:
+        raise InvalidCapture(f"the {what} holds Python objects; send numbers.")
+    claimed = int(np.prod(shape, dtype=np.float64) * dtype.itemsize)
+    if claimed > len(data) - buf.tell():
+        raise InvalidCapture(
+            f"the {what}'s header claims shape {tuple(shape)} ({claimed} bytes) but the part "
+            f"holds {len(data) - buf.tell()} bytes of data."
+        )
+
+
+def _load_npy(data: bytes, what: str = ".npy depth part") -> np.ndarray:
+    _check_npy_header(data, what)
     try:
         return np.load(io.BytesIO(data), allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise InvalidCapture(f"the .npy depth part could not be read: {exc}") from exc
+        raise InvalidCapture(f"the {what} could not be read: {exc}") from exc
+
+
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib.error,
+               NotImplementedError, RuntimeError)  # fmt: skip
 
 
 def _load_npz(data: bytes) -> np.ndarray:
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             infos = zf.infolist()
-            if sum(i.file_size for i in infos) > MAX_DECODED_BYTES:
-                raise InvalidCapture("the .npz depth part decompresses to more than 1 GiB.")
-            names = [i.filename.removesuffix(".npy") for i in infos]
-    except zipfile.BadZipFile as exc:
+            names = {i.filename.removesuffix(".npy"): i.filename for i in infos}
+            oversized = sum(i.file_size for i in infos) > MAX_DECODED_BYTES
+            key = "depth" if "depth" in names else next(iter(names)) if len(names) == 1 else None
+            member = zf.read(names[key]) if key is not None and not oversized else b""
+    except _ZIP_ERRORS as exc:
         raise InvalidCapture(f"the .npz depth part is not a valid zip archive: {exc}") from exc
-    if "depth" in names:
-        key = "depth"
-    elif len(names) == 1:
-        key = names[0]
-    else:
-        raise InvalidCapture(f"the .npz holds {names}; name the depth stack 'depth'.")
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            return np.asarray(npz[key])
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise InvalidCapture(f"the .npz depth part could not be read: {exc}") from exc
+    if oversized:
+        raise InvalidCapture("the .npz depth part decompresses to more than 1 GiB.")
+    if key is None:
+        raise InvalidCapture(f"the .npz holds {list(names)}; name the depth stack 'depth'.")
+    return _load_npy(member, f".npz member {key!r}")
 
 
 def _load_png(data: bytes, name: str) -> np.ndarray:
@@ -133,6 +158,8 @@ def parse_meta(meta_json: str | bytes) -> ClassifyMeta:
         raise InvalidMeta(f"meta is over {MAX_META_BYTES} bytes.")
     try:
         return ClassifyMeta.model_validate(json.loads(meta_json))
+    except RecursionError as exc:
+        raise InvalidMeta("meta is nested too deeply to be a ClassifyMeta object.") from exc
     except json.JSONDecodeError as exc:
         raise InvalidMeta(f"meta is not valid JSON: {exc.msg} at position {exc.pos}.") from exc
     except ValidationError as exc:
@@ -168,7 +195,7 @@ def decode_points(part: DepthPart) -> np.ndarray:
     """A point cloud part (.npy (M, 3) float, ASCII/binary PLY or PCD) as (M, 3) float32 metres."""
     head = part.data[:16]
     if head.startswith(NPY_MAGIC):
-        points = _load_npy(part.data)
+        points = _load_npy(part.data, ".npy points part")
     elif head.startswith(b"ply") or head.lstrip().startswith((b"# .PCD", b"VERSION", b"FIELDS")):
         points = _load_with_open3d(part.data, ".ply" if head.startswith(b"ply") else ".pcd")
     else:

@@ -9,8 +9,20 @@ from service.errors import BadContentLength, BodyTooLarge, ServiceError, Unsuppo
 
 
 async def _refuse(scope: Scope, receive: Receive, send: Send, exc: ServiceError) -> None:
-    """Answer before the body is read, and close: the unread body cannot be reused."""
+    """Answer without handing the body to the app, and close the connection."""
     await error_response(exc, headers={"connection": "close"})(scope, receive, send)
+
+
+async def _drain(receive: Receive, limit: int) -> None:
+    """Read and drop the request body, up to `limit` bytes."""
+    seen = 0
+    while seen <= limit:
+        message = await receive()
+        if message["type"] != "http.request":
+            return
+        seen += len(message.get("body", b""))
+        if not message.get("more_body", False):
+            return
 
 
 class BodyLimitMiddleware:
@@ -45,6 +57,9 @@ class BodyLimitMiddleware:
                 message = (
                     f"send multipart/form-data with parts meta and depth, not {ctype or 'nothing'}."
                 )
+                # Read and drop the body first (it is within the size limit), so that the
+                # client, still sending, reads this answer instead of a reset connection.
+                await _drain(receive, limit)
                 await _refuse(scope, receive, send, UnsupportedMedia(message))
                 return
         received = 0

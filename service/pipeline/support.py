@@ -10,8 +10,9 @@ z up) are searched for:
 - vertical planes (walls, a table's side): a 2-point RANSAC line in the horizontal plane, far
   from the wrist axis (a hanging garment's own flat parts pass near the axis, below its grasp).
 
-Every pixel within `margin_m` of a found plane, on it or behind it (below the floor, beyond the
-wall) is dropped from its crop. A client that knows its floor sends `floor_z_m`.
+Every pixel within `margin_m` (or the plane's measured noise band, if wider) of a found plane,
+on it or behind it (below the floor, beyond the wall) is dropped from its crop. A client that
+knows its floor sends `floor_z_m`.
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ class SupportSettings:
     min_extent_m: float = 0.25
     wall_min_axis_distance_m: float = 0.15
     wall_min_height_m: float = 0.3
-    inlier_m: float = 0.012
+    wall_min_width_m: float = 0.15  # a table's side where it grazes the region is this narrow
+    inlier_m: float = 0.025
     margin_m: float = 0.02
+    thickness_sigmas: float = 3.0
     ransac_iterations: int = 200
     seed: int = 0
 
@@ -49,6 +52,13 @@ class Plane:
     normal: tuple[float, float, float]
     offset: float
     kind: str  # "floor" (nothing below it is kept), "horizontal" or "vertical"
+    thickness_m: float = 0.0  # the measured noise band about the plane, cut as well
+
+
+def _thickness(residual_m: np.ndarray, s: SupportSettings) -> float:
+    """`s.thickness_sigmas` robust standard deviations (MAD) of the inliers' distances."""
+    mad = np.median(np.abs(residual_m - np.median(residual_m)))
+    return float(s.thickness_sigmas * 1.4826 * mad)
 
 
 def _pooled_points(crops: list[Crop | None], s: SupportSettings) -> np.ndarray:
@@ -86,7 +96,9 @@ def _horizontal_planes(points: np.ndarray, s: SupportSettings) -> list[Plane]:
         slab = points[np.abs(z - centre) < 1.5 * s.bin_m]
         if _spread(slab[:, 0]) < s.min_extent_m or _spread(slab[:, 1]) < s.min_extent_m:
             continue
-        planes.append(Plane((0.0, 0.0, 1.0), float(np.median(slab[:, 2])), "horizontal"))
+        height = float(np.median(slab[:, 2]))
+        band = z[np.abs(z - height) < s.inlier_m] - height
+        planes.append(Plane((0.0, 0.0, 1.0), height, "horizontal", _thickness(band, s)))
     if planes:
         lowest = min(planes, key=lambda p: p.offset)
         planes = [replace(p, kind="floor") if p is lowest else p for p in planes]
@@ -116,12 +128,14 @@ def _vertical_planes(points: np.ndarray, axis_xy: np.ndarray, s: SupportSettings
     if inliers.sum() < s.min_share * len(points) or abs(offset) < s.wall_min_axis_distance_m:
         return []
     along = cand_xy[inliers] @ np.array([-normal[1], normal[0]])
-    if _spread(cand_z[inliers]) < s.wall_min_height_m or _spread(along) < s.min_extent_m:
+    if _spread(cand_z[inliers]) < s.wall_min_height_m or _spread(along) < s.wall_min_width_m:
         return []
     if offset > 0:  # the axis (origin of xy) must lie on the positive side
         normal, offset = -normal, -offset
     world_offset = offset + float(normal @ axis_xy)
-    return [Plane((float(normal[0]), float(normal[1]), 0.0), world_offset, "vertical")]
+    residual = cand_xy[inliers] @ normal - offset
+    return [Plane((float(normal[0]), float(normal[1]), 0.0), world_offset, "vertical",
+                  _thickness(residual, s))]  # fmt: skip
 
 
 def find_support_planes(
@@ -155,10 +169,11 @@ def cut_support(crop: Crop | None, planes: list[Plane], margin_m: float) -> Crop
     keep = np.ones(len(world), dtype=bool)
     for plane in planes:
         height = world @ np.asarray(plane.normal) - plane.offset
+        band = max(margin_m, plane.thickness_m)
         if plane.kind == "horizontal":
-            keep &= np.abs(height) > margin_m
+            keep &= np.abs(height) > band
         else:
-            keep &= height > margin_m
+            keep &= height > band
     if keep.all():
         return crop
     if not keep.any():

@@ -1,6 +1,7 @@
 import io
 import json
 import shutil
+import zipfile
 
 import numpy as np
 import pytest
@@ -264,3 +265,39 @@ def test_bad_point_clouds_are_refused_with_a_code(client, payload, status, code)
     r = client.post("/v1/classify/points", files={"points": ("c.bin", data)})
     assert r.status_code == status, r.text
     assert r.json()["code"] == code
+
+
+def _npy_claiming(shape, payload_bytes: int) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": "<u2", "fortran_order": False, "shape": shape}
+    )
+    return buf.getvalue() + b"\0" * payload_bytes
+
+
+def test_an_npy_header_claiming_a_million_frames_is_refused_before_allocation(client):
+    cap = sphere_capture(n_frames=2)
+    depth = _npy_claiming((1_000_000, 480, 640), 1024)
+    r = client.post("/v1/classify", data={"meta": _meta(cap)}, files={"depth": ("d.npy", depth)})
+    assert r.status_code == 422 and r.json()["code"] == "invalid_capture"
+    assert "claims shape (1000000, 480, 640)" in r.json()["message"]
+
+
+def test_an_npz_member_claiming_more_than_it_holds_is_refused(client):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("depth.npy", _npy_claiming((50_000, 480, 640), 64))
+    cap = sphere_capture(n_frames=2)
+    r = client.post(
+        "/v1/classify", data={"meta": _meta(cap)}, files={"depth": ("d.npz", buf.getvalue())}
+    )
+    assert r.status_code == 422 and "claims shape (50000, 480, 640)" in r.json()["message"]
+
+
+def test_meta_nested_a_hundred_thousand_deep_is_invalid_meta(client):
+    r = client.post(
+        "/v1/classify",
+        data={"meta": "[" * 100_000 + "]" * 100_000},
+        files={"depth": ("d.npy", _npy(np.zeros((2, 120, 160), np.uint16)))},
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_meta"

@@ -1,0 +1,90 @@
+"""The cross-design benchmark: its sources never reach a fit, and its reduced run reports them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model_export.evaluation import generalization
+from model_export.evaluation.sources import FOREIGN_SOURCES, SOURCES, Sizes, cases
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def test_every_test_source_is_disjoint_from_the_training_items():
+    all_cases = cases(Sizes())
+    train = {c.item for c in all_cases if c.source == "train"}
+    assert train and all(not i.startswith("foreign-") for i in train)
+    for source in SOURCES[1:]:
+        items = {c.item for c in all_cases if c.source == source}
+        assert items and not items & train, source
+    foreign = {c.item for c in all_cases if c.source in FOREIGN_SOURCES}
+    assert foreign == {c.item for c in all_cases if c.item.startswith("foreign-")}
+    assert len({c.key for c in all_cases}) == len(all_cases)
+
+
+def test_fitting_refuses_anything_but_the_training_source():
+    (case,) = [c for c in cases(Sizes(foreign_seeds=1)) if c.source == "foreign_meshes"][:1]
+    entry = generalization.Entry(case, np.zeros((64, 3), np.float32), np.zeros((1, 64, 64)), "x")
+    with pytest.raises(ValueError, match="only the train source"):
+        generalization.fit_methods([entry], bundle=None, cnn=None)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    """The CI run of the benchmark, every fit recorded."""
+    root = tmp_path_factory.mktemp("generalization")
+    seen: dict[str, list] = {"svm_items": [], "cnn_sequences": []}
+    real_svm, real_cnn = generalization.fit_svm, generalization.train_cnn
+
+    def svm(features, labels, items, *args, **kwargs):
+        seen["svm_items"].append(set(items.tolist()))
+        return real_svm(features, labels, items, *args, **kwargs)
+
+    def cnn(sequences, *args, **kwargs):
+        seen["cnn_sequences"].append(len(sequences))
+        return real_cnn(sequences, *args, **kwargs)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(generalization, "fit_svm", svm)
+    mp.setattr(generalization, "train_cnn", cnn)
+    try:
+        report = generalization.main(
+            ["--reduced", "--cache", str(root / "cache"), "--reports", str(root / "reports"),
+             "--bundle", str(REPO / "bundles" / "default"), "--workers", "2"]
+        )  # fmt: skip
+    finally:
+        mp.undo()
+    return root, report, seen
+
+
+@pytest.mark.slow
+def test_no_capture_of_a_test_source_reaches_any_fit(reduced):
+    _, report, seen = reduced
+    train_items = {c.item for c in cases(generalization.REDUCED) if c.source == "train"}
+    assert len(seen["svm_items"]) == len(generalization.SVM_METHODS)
+    assert all(items == train_items for items in seen["svm_items"])
+    assert seen["cnn_sequences"] == [report["train"]["configurations"]]
+
+
+@pytest.mark.slow
+def test_the_reduced_report_scores_every_method_on_every_source(reduced):
+    root, report, _ = reduced
+    written = json.loads((root / "reports" / "generalization.json").read_text())
+    assert set(written["sources"]) == set(SOURCES[2:])
+    for source, by_method in {"in_distribution": written["in_distribution"],
+                              **written["sources"]}.items():  # fmt: skip
+        counts = by_method["_meta"]["per_class_configurations"]
+        for method in generalization.ORDER:
+            r = by_method[method]
+            assert set(r["per_class"]) == {c for c, n in counts.items() if n}, source
+            # The overall accuracy is the class accuracies weighted by the class counts.
+            pooled = sum(counts[c] * a for c, a in r["per_class"].items()) / sum(counts.values())
+            assert r["overall"] == pytest.approx(pooled, abs=1e-3)
+    text = (root / "reports" / "generalization.md").read_text()
+    assert "All data synthetic" in text and "test only" in text
+    for source in written["sources"]:
+        assert (root / "reports" / "figures" / f"generalization_{source}.png").stat().st_size > 0
