@@ -25,6 +25,7 @@ LAYERS = {
     "service.pipeline": 1,
     "service.bundle": 2,
     "service.settings": 2,
+    "service.warmup": 2,
     "service.api": 3,
     "service.__main__": 4,
 }

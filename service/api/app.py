@@ -17,6 +17,7 @@ from service.api.openapi import install_openapi
 from service.bundle import load_bundle
 from service.errors import BundleError
 from service.settings import Settings
+from service.warmup import warm_up
 
 log = logging.getLogger("service")
 
@@ -34,11 +35,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         try:
-            state.bundle = load_bundle(settings.bundle_dir, threads=settings.onnx_threads)
-            log.info("bundle %s loaded from %s", state.bundle.bundle_id, settings.bundle_dir)
+            bundle = load_bundle(settings.bundle_dir, threads=settings.onnx_threads)
         except BundleError as exc:
             state.error = exc.message
             log.error("bundle refused, the service stays unready: %s", exc.message)
+        else:
+            try:
+                timings = warm_up(bundle)  # before ready: no robot pays for a cold start
+            except Exception as exc:  # a bundle that cannot classify must not report ready
+                state.error = f"the warm-up classification failed: {exc}"
+                log.exception("warm-up failed, the service stays unready")
+            else:
+                state.bundle = bundle
+                log.info("bundle %s from %s loaded and warmed up (%s ms)", bundle.bundle_id,
+                         settings.bundle_dir, timings.ms)  # fmt: skip
         yield
 
     app = FastAPI(

@@ -301,3 +301,11 @@ def test_meta_nested_a_hundred_thousand_deep_is_invalid_meta(client):
         files={"depth": ("d.npy", _npy(np.zeros((2, 120, 160), np.uint16)))},
     )
     assert r.status_code == 422 and r.json()["code"] == "invalid_meta"
+
+
+def test_the_start_up_warm_up_runs_every_stage_of_a_classification(tiny_bundle):
+    from service.bundle import load_bundle
+    from service.warmup import warm_up
+
+    stages = set(warm_up(load_bundle(tiny_bundle, threads=1)).ms)
+    assert stages == {"segment", "support", "fuse", "sample_knn", "encode", "classify"}

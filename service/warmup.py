@@ -1,0 +1,57 @@
+"""Warm every stage once at start-up, so that the first robot's request is not the slow one.
+
+A synthetic capture (an analytic sphere hanging below the gripper, four views of 160x120) is
+sent through decode, segmentation, support planes, fusion, sampling, neighbours, the encoder
+and the classifier before the service reports ready.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from service.bundle import Bundle
+from service.pipeline.capture import Capture, Intrinsics, validate_capture
+from service.pipeline.flow import Timings, classify_cloud, fuse_capture
+
+_INTRINSICS = Intrinsics(fx=140.0, fy=140.0, cx=79.5, cy=59.5, width=160, height=120)
+
+
+def sphere_capture(n_views: int = 4, radius_m: float = 0.15) -> Capture:
+    """A sphere 0.35 m below a gripper 1.5 m up, 0.1 m off the wrist axis, seen 1 m away."""
+    T_wc = np.eye(4)
+    T_wc[:3, :3] = [[0, 0, -1], [1, 0, 0], [0, -1, 0]]  # optical axes: looking along -x
+    T_wc[:3, 3] = [1.0, 0.0, 1.15]
+    u, v = np.meshgrid(np.arange(_INTRINSICS.width), np.arange(_INTRINSICS.height))
+    rays_c = np.stack([(u - _INTRINSICS.cx) / _INTRINSICS.fx,
+                       (v - _INTRINSICS.cy) / _INTRINSICS.fy, np.ones(u.shape)], -1)  # fmt: skip
+    rays_w = rays_c @ T_wc[:3, :3].T
+    frames, grippers = [], []
+    for theta in 2 * np.pi * np.arange(n_views) / n_views:
+        T_wg = np.eye(4)
+        T_wg[:3, :3] = [[np.cos(theta), -np.sin(theta), 0], [np.sin(theta), np.cos(theta), 0],
+                        [0, 0, 1]]  # fmt: skip
+        T_wg[:3, 3] = [0.0, 0.0, 1.5]
+        centre = T_wg[:3, :3] @ [0.1, 0.0, -0.35] + T_wg[:3, 3]
+        oc = T_wc[:3, 3] - centre
+        a = (rays_w**2).sum(-1)
+        b = 2 * rays_w @ oc
+        disc = b**2 - 4 * a * (oc @ oc - radius_m**2)
+        t = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
+        frames.append(np.where(disc >= 0, t, 0.0).astype(np.float32))
+        grippers.append(T_wg)
+    return validate_capture(np.stack(frames), _INTRINSICS, T_wc, np.stack(grippers))
+
+
+def warm_up(bundle: Bundle) -> Timings:
+    """Run every stage once; returns the stages' times (the first call pays for the caches)."""
+    buf = io.BytesIO()
+    capture = sphere_capture()
+    np.savez_compressed(buf, depth=(capture.depth_m * 1000).astype(np.uint16))
+    with np.load(io.BytesIO(buf.getvalue())) as npz:
+        npz["depth"].sum()
+    timings = Timings()
+    points = fuse_capture(capture, bundle.preprocessing, timings=timings)
+    classify_cloud(points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings)
+    return timings
