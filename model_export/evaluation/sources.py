@@ -32,21 +32,18 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from model_export.datasets.captures import hang_config, render_with
 from model_export.datasets.foreign import (
     FOREIGN_GRASPS,
     FOREIGN_ROOT,
     ForeignConfig,
     foreign_names,
-    hang_foreign,
     load_foreign,
 )
 from model_export.datasets.garment_set import GarmentConfig
 from model_export.evaluation.clouds import view_crops
-from model_export.garments.hanging import GARMENT_CLASSES, hang_garment, make_item
-from model_export.garments.mass_spring import hang_with_springs
-from model_export.garments.rest_shapes import REST_GRASPS, hang_rest_mesh, rest_shape_garment
-from model_export.sensor.profiles import drop_frames, second_rig
-from model_export.sensor.render import frame_and_render, render_capture
+from model_export.garments.hanging import GARMENT_CLASSES
+from model_export.garments.rest_shapes import REST_GRASPS
 from service.errors import ClientError
 from service.pipeline.capture import Capture
 from service.pipeline.flow import Preprocessing, fuse_capture
@@ -134,35 +131,11 @@ def cases(sizes: Sizes, foreign_root: Path | None = None) -> list[Case]:
     return out
 
 
-def _hang(case: Case, foreign_root: Path | None) -> tuple[np.ndarray, np.ndarray]:
-    g = case.garment
-    if isinstance(g, GarmentConfig) and case.family == "rest_shape":
-        vertices, faces = rest_shape_garment(g.class_name, g.item_seed)
-        rng = np.random.default_rng([g.item_seed, g.config_seed, 0x3E])
-        shaped = hang_rest_mesh(vertices, faces, g.class_name, g.grasp_mode, rng)
-        return shaped.vertices_gripper_m, shaped.faces
-    if isinstance(g, GarmentConfig):
-        item = make_item(g.class_name, g.item_seed)
-        hang = hang_with_springs if case.solver == "mass_spring" else hang_garment
-        hung = hang(item, g.grasp_mode, g.config_seed)
-        return hung.vertices_gripper_m, hung.faces
-    h = hang_foreign(g, foreign_root or FOREIGN_ROOT)
-    return h.vertices_gripper_m, h.faces
-
-
 def make_capture(case: Case, foreign_root: Path | None) -> tuple[Capture, str]:
     """Hang and render one case with its rig; the capture and the camera's name."""
-    v, faces = _hang(case, foreign_root)
+    v, faces = hang_config(case.garment, case.solver, case.family, foreign_root=foreign_root)
     rng = np.random.default_rng([case.seed, SOURCES.index(case.source)])
-    camera = "kinect_v1_product"
-    if case.rig == "product":
-        capture = frame_and_render(v, faces, case.n_views, 640, 480, rng)
-    else:
-        length = float(max(0.2, -v[:, 2].min()))
-        radius = float(max(0.1, np.sqrt((v[:, :2] ** 2).sum(1)).max()))
-        rig, camera = second_rig(rng, length, radius)
-        capture = drop_frames(render_capture(v, faces, rig, rng), rng)
-    return capture, camera
+    return render_with(case.rig, v, faces, case.n_views, rng)
 
 
 def make_entry(case: Case, prep: Preprocessing, foreign_root: Path | None) -> dict[str, Any]:
@@ -179,7 +152,8 @@ def make_entry(case: Case, prep: Preprocessing, foreign_root: Path | None) -> di
 
 _PACKAGES = Path(__file__).resolve().parents[2]
 _SOURCES_OF_A_CAPTURE = ("model_export/garments/*.py", "model_export/sensor/*.py",
-                         "model_export/datasets/foreign.py", "model_export/evaluation/sources.py",
+                         "model_export/datasets/foreign.py", "model_export/datasets/captures.py",
+                         "model_export/evaluation/sources.py",
                          "model_export/evaluation/clouds.py", "service/pipeline/*.py")  # fmt: skip
 
 

@@ -14,7 +14,14 @@ import numpy as np
 
 from model_export.garments.cloth import ClothModel, SimConfig, build_cloth, edge_strain
 from model_export.garments.cloth import settle_hanging as _settle
-from model_export.garments.patterns import Fabric, Pattern, sample_fabric, sample_pattern
+from model_export.garments.patterns import (
+    WIDE,
+    Fabric,
+    Pattern,
+    PatternRanges,
+    sample_fabric,
+    sample_pattern,
+)
 from model_export.garments.sewing import SewnMesh, sew_panels
 
 GARMENT_CLASSES = ("pants", "shorts", "shirt", "tshirt", "towel")
@@ -76,13 +83,18 @@ class HungGarment:
     mean_stretch: float
 
 
-def make_item(class_name: str, item_seed: int) -> GarmentItem:
-    """Draw one garment of ``class_name``: sizes, proportions, fabric and its rest mesh."""
+def make_item(class_name: str, item_seed: int, wide: bool = False) -> GarmentItem:
+    """Draw one garment of ``class_name``: sizes, proportions, fabric and its rest mesh.
+
+    ``wide`` draws from the domain-randomised ranges (`patterns.WIDE`, wide fabrics) with a
+    seed stream of its own; the default is the original generator the replicas are made with.
+    """
     if class_name not in GARMENT_CLASSES:
         raise ValueError(f"unknown garment class {class_name!r}; expected one of {GARMENT_CLASSES}")
-    rng = np.random.default_rng([item_seed, GARMENT_CLASSES.index(class_name), 0x6A7])
-    pattern = sample_pattern(class_name, rng)
-    fabric = sample_fabric(class_name, rng)
+    stream = [item_seed, GARMENT_CLASSES.index(class_name), 0x6A7] + ([0x71DE] if wide else [])
+    rng = np.random.default_rng(stream)
+    pattern = sample_pattern(class_name, rng, WIDE if wide else PatternRanges())
+    fabric = sample_fabric(class_name, rng, wide)
     x, y = pattern.outline_m[:, 0], pattern.outline_m[:, 1]
     area_m2 = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     area_m2 *= 2.0 if pattern.two_panels else 1.0

@@ -55,6 +55,59 @@ class Pattern:
         return float(ext[0]), float(ext[1])
 
 
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PatternRanges:
+    """The drawn sizes and styles of every class, metres. The defaults are the product's
+    original generator (the replicas of the paper's datasets are made with them); `WIDE` is the
+    domain-randomised one (children's to XXL, fitted to oversized, more styles)."""
+
+    pants_length: Range = (0.9, 1.1)
+    pants_rise: Range = (0.25, 0.32)
+    pants_hem_width: Range = (0.16, 0.22)
+    pants_hip_flare: Range = (1.04, 1.12)
+    pants_outer_scale: Range = (0.88, 1.0)
+    shorts_length: Range = (0.35, 0.55)
+    shorts_rise: Range = (0.22, 0.3)
+    shorts_hem_width: Range = (0.24, 0.3)
+    shorts_hip_flare: Range = (1.04, 1.1)
+    shorts_outer_scale: Range = (1.0, 1.08)
+    waist_width: Range = (0.36, 0.46)
+    shirt_body_length: Range = (0.7, 0.85)
+    tshirt_body_length: Range = (0.62, 0.78)
+    shirt_body_width: Range = (0.5, 0.62)
+    tshirt_body_width: Range = (0.46, 0.58)
+    armhole: Range = (0.21, 0.26)
+    neck_half_width: Range = (0.075, 0.1)
+    shirt_neck_depth: Range = (0.04, 0.06)
+    tshirt_neck_depth: Range = (0.06, 0.1)
+    shirt_sleeve: Range = (0.45, 0.55)  # underarm seam length
+    tshirt_sleeve: Range = (0.05, 0.12)
+    shirt_cuff: Range = (0.09, 0.12)
+    tshirt_cuff: Range = (0.11, 0.15)
+    v_neck_probability: float = 0.0  # T-shirts only; 0 draws nothing
+    towel_width: Range = (0.3, 0.7)
+    towel_long_side: Range | None = None  # set: long side and aspect drawn instead of width
+    towel_aspect: Range = (1.0, 3.0)
+
+
+WIDE = PatternRanges(
+    pants_length=(0.6, 1.2), pants_rise=(0.2, 0.36), pants_hem_width=(0.12, 0.3),
+    pants_hip_flare=(1.0, 1.16), pants_outer_scale=(0.8, 1.05),
+    shorts_length=(0.2, 0.6), shorts_rise=(0.16, 0.32), shorts_hem_width=(0.2, 0.36),
+    shorts_hip_flare=(1.0, 1.14), shorts_outer_scale=(0.95, 1.12),
+    waist_width=(0.26, 0.56),
+    shirt_body_length=(0.55, 1.0), tshirt_body_length=(0.45, 0.95),
+    shirt_body_width=(0.38, 0.75), tshirt_body_width=(0.34, 0.75), armhole=(0.15, 0.3),
+    neck_half_width=(0.06, 0.12), shirt_neck_depth=(0.03, 0.07), tshirt_neck_depth=(0.04, 0.2),
+    shirt_sleeve=(0.3, 0.62), tshirt_sleeve=(0.03, 0.3), shirt_cuff=(0.07, 0.14),
+    tshirt_cuff=(0.09, 0.2), v_neck_probability=0.4,
+    towel_long_side=(0.3, 1.5), towel_aspect=(1.0, 3.0),
+)  # fmt: skip
+
+
 def _assemble(class_name: str, named: list[tuple[str, np.ndarray, str]], **kw) -> Pattern:
     """Build a Pattern from (corner name, point, kind of the edge leaving it) in CCW order."""
     outline = np.array([p for _, p, _ in named], dtype=np.float64)
@@ -63,20 +116,21 @@ def _assemble(class_name: str, named: list[tuple[str, np.ndarray, str]], **kw) -
     return Pattern(class_name, outline, kinds, corners, **kw)
 
 
-def _lower_garment(rng: np.random.Generator, class_name: str) -> Pattern:
+def _lower_garment(rng: np.random.Generator, class_name: str, r: PatternRanges) -> Pattern:
     if class_name == "pants":
-        length = rng.uniform(0.9, 1.1)
-        rise = rng.uniform(0.25, 0.32)
-        hem_w = rng.uniform(0.16, 0.22)
-        hip_flare = rng.uniform(1.04, 1.12)
-        outer_scale = rng.uniform(0.88, 1.0)
+        length = rng.uniform(*r.pants_length)
+        rise = rng.uniform(*r.pants_rise)
+        hem_w = rng.uniform(*r.pants_hem_width)
+        hip_flare = rng.uniform(*r.pants_hip_flare)
+        outer_scale = rng.uniform(*r.pants_outer_scale)
     else:
-        length = rng.uniform(0.35, 0.55)
-        rise = rng.uniform(0.22, min(0.3, length - 0.1))
-        hem_w = rng.uniform(0.24, 0.3)
-        hip_flare = rng.uniform(1.04, 1.1)
-        outer_scale = rng.uniform(1.0, 1.08)
-    waist_w = rng.uniform(0.36, 0.46)
+        length = rng.uniform(*r.shorts_length)
+        rise_hi = min(r.shorts_rise[1], length - 0.1)
+        rise = rng.uniform(min(r.shorts_rise[0], rise_hi - 0.02), rise_hi)
+        hem_w = rng.uniform(*r.shorts_hem_width)
+        hip_flare = rng.uniform(*r.shorts_hip_flare)
+        outer_scale = rng.uniform(*r.shorts_outer_scale)
+    waist_w = rng.uniform(*r.waist_width)
     hip_half = 0.5 * waist_w * hip_flare
     hip_v = length - min(0.18, 0.7 * rise)
     hem_outer = hip_half * outer_scale
@@ -102,18 +156,20 @@ def _lower_garment(rng: np.random.Generator, class_name: str) -> Pattern:
     return _assemble(class_name, named, two_panels=True)
 
 
-def _upper_garment(rng: np.random.Generator, class_name: str) -> Pattern:
+def _upper_garment(rng: np.random.Generator, class_name: str, r: PatternRanges) -> Pattern:
     shirt = class_name == "shirt"
-    body_len = rng.uniform(0.7, 0.85) if shirt else rng.uniform(0.62, 0.78)
-    body_w = rng.uniform(0.5, 0.62) if shirt else rng.uniform(0.46, 0.58)
-    armhole = rng.uniform(0.21, 0.26)
+    body_len = rng.uniform(*(r.shirt_body_length if shirt else r.tshirt_body_length))
+    body_w = rng.uniform(*(r.shirt_body_width if shirt else r.tshirt_body_width))
+    armhole = min(rng.uniform(*r.armhole), 0.45 * body_len)
     shoulder_half = 0.5 * body_w * rng.uniform(0.86, 0.98)
     shoulder_drop = rng.uniform(0.03, 0.06)
-    neck_half = rng.uniform(0.075, 0.1)
-    neck_depth = rng.uniform(0.04, 0.06) if shirt else rng.uniform(0.06, 0.1)
+    neck_half = min(rng.uniform(*r.neck_half_width), 0.8 * shoulder_half)
+    neck_depth = rng.uniform(*(r.shirt_neck_depth if shirt else r.tshirt_neck_depth))
+    neck_depth = min(neck_depth, body_len - armhole - 0.05)
     angle = np.deg2rad(rng.uniform(30.0, 50.0))
-    underarm_len = rng.uniform(0.45, 0.55) if shirt else rng.uniform(0.05, 0.12)
-    cuff_w = rng.uniform(0.09, 0.12) if shirt else rng.uniform(0.11, 0.15)
+    underarm_len = rng.uniform(*(r.shirt_sleeve if shirt else r.tshirt_sleeve))
+    cuff_w = rng.uniform(*(r.shirt_cuff if shirt else r.tshirt_cuff))
+    v_neck = not shirt and r.v_neck_probability > 0 and rng.random() < r.v_neck_probability
 
     direction = np.array([np.cos(angle), -np.sin(angle)])
     inward = np.array([-np.sin(angle), -np.cos(angle)])
@@ -127,9 +183,13 @@ def _upper_garment(rng: np.random.Generator, class_name: str) -> Pattern:
         return np.array([-p[0], p[1]])
 
     neck_t = np.linspace(0.0, np.pi, 7)[1:-1]
-    neck_pts = [
-        np.array([neck_half * np.cos(t), body_len - neck_depth * np.sin(t)]) for t in neck_t
-    ]
+    if v_neck:  # straight sides down to a point
+        neck_pts = [np.array([neck_half * np.cos(t), body_len - neck_depth * (1 - abs(np.cos(t)))])
+                    for t in neck_t]  # fmt: skip
+    else:
+        neck_pts = [
+            np.array([neck_half * np.cos(t), body_len - neck_depth * np.sin(t)]) for t in neck_t
+        ]
     named = [
         ("hem_left", np.array([-0.5 * body_w, 0.0]), "hem"),
         ("hem_right", np.array([0.5 * body_w, 0.0]), SEAM),
@@ -149,9 +209,13 @@ def _upper_garment(rng: np.random.Generator, class_name: str) -> Pattern:
     return _assemble(class_name, named, two_panels=True, **extra)
 
 
-def _towel(rng: np.random.Generator) -> Pattern:
-    width = rng.uniform(0.3, 0.7)
-    length = rng.uniform(max(0.5, 1.3 * width), min(1.4, 2.2 * width))
+def _towel(rng: np.random.Generator, r: PatternRanges) -> Pattern:
+    if r.towel_long_side is None:
+        width = rng.uniform(*r.towel_width)
+        length = rng.uniform(max(0.5, 1.3 * width), min(1.4, 2.2 * width))
+    else:
+        length = rng.uniform(*r.towel_long_side)
+        width = length / rng.uniform(*r.towel_aspect)
     named = [
         ("corner_0", np.array([-width / 2, 0.0]), "hem"),
         ("corner_1", np.array([width / 2, 0.0]), "hem"),
@@ -161,19 +225,25 @@ def _towel(rng: np.random.Generator) -> Pattern:
     return _assemble("towel", named, two_panels=False)
 
 
-def sample_pattern(class_name: str, rng: np.random.Generator) -> Pattern:
+def sample_pattern(
+    class_name: str, rng: np.random.Generator, ranges: PatternRanges = PatternRanges()
+) -> Pattern:
     """Draw one outline of ``class_name`` with random sizes and proportions."""
     if class_name in ("pants", "shorts"):
-        return _lower_garment(rng, class_name)
+        return _lower_garment(rng, class_name, ranges)
     if class_name in ("shirt", "tshirt"):
-        return _upper_garment(rng, class_name)
+        return _upper_garment(rng, class_name, ranges)
     if class_name == "towel":
-        return _towel(rng)
+        return _towel(rng, ranges)
     raise ValueError(f"unknown garment class {class_name!r}")
 
 
-def sample_fabric(class_name: str, rng: np.random.Generator) -> Fabric:
-    """Draw a fabric: denim-ish pants are heavier and stiffer than T-shirt jersey."""
+def sample_fabric(class_name: str, rng: np.random.Generator, wide: bool = False) -> Fabric:
+    """Draw a fabric: denim-ish pants are heavier and stiffer than T-shirt jersey.
+
+    ``wide`` widens every class's range (domain randomisation): bending compliance by half a
+    decade each way (100x within a class, about 600x over all), density x0.7-1.4, friction
+    0.2-0.8."""
     density = {
         "pants": (0.28, 0.45),
         "shorts": (0.25, 0.42),
@@ -188,8 +258,13 @@ def sample_fabric(class_name: str, rng: np.random.Generator) -> Fabric:
         "tshirt": (-0.7, 0.3),
         "towel": (-1.2, -0.2),
     }[class_name]
+    friction = (0.3, 0.6)
+    if wide:
+        log_compliance = (log_compliance[0] - 0.5, log_compliance[1] + 0.5)
+        density = (0.7 * density[0], 1.4 * density[1])
+        friction = (0.2, 0.8)
     return Fabric(
         bending_compliance_m_per_n=float(10.0 ** rng.uniform(*log_compliance)),
         density_kg_per_m2=float(rng.uniform(*density)),
-        friction=float(rng.uniform(0.3, 0.6)),
+        friction=float(rng.uniform(*friction)),
     )

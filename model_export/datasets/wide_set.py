@@ -1,0 +1,160 @@
+"""The wide training set: domain-randomised garments of every family, fused, stored compactly.
+
+    python -m model_export.datasets.wide_set --out data/wide_set --target 10000 --minutes 60
+
+Configuration `i` is drawn from its index alone (ranges stated once, here):
+
+- class: the five in turn; an item is two configurations (`item_seed` 3,000,000 + i // 2, far
+  from every benchmark seed);
+- family (per item): sewn flat patterns with the wide ranges (`garments.patterns.WIDE`, wide
+  fabrics) 70 %, 3-D rest shapes (`garments.rest_shapes`) 30 %;
+- solver (sewn only): XPBD 75 %, mass-spring 25 %;
+- grasp: XPBD sewn garments random / lowest / unfolding point, the others random / lowest;
+  30 % of the configurations stop after 60-200 frames (partially settled);
+- rig: the product's 60 %, the second profile (`sensor.profiles`) 40 %; 36 views on the
+  product's rig.
+
+Each configuration is fused by the service's pipeline; 2,048 points of the cloud are kept,
+quantised to 16 bits in the cloud's bounding box, in shards of `--shard` configurations
+(resumable: a shard on disk is never made again). Everything else regenerates from the index.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from model_export.datasets.captures import hang_config, render_with
+from model_export.datasets.garment_set import GarmentConfig
+from model_export.garments.hanging import GARMENT_CLASSES
+from service.errors import ClientError
+from service.pipeline.flow import Preprocessing, fuse_capture
+
+ITEM_SEED_BASE = 3_000_000
+N_POINTS = 2048
+FIELDS = ("label", "item", "family", "solver", "rig", "camera", "grasp")
+
+
+def config_of(i: int) -> dict[str, Any]:
+    """The drawn configuration of index i (deterministic)."""
+    item_seed = ITEM_SEED_BASE + i // 2
+    cls = GARMENT_CLASSES[(i // 2) % len(GARMENT_CLASSES)]
+    per_item = np.random.default_rng([item_seed, 0x5E7])
+    family = "sewn" if per_item.random() < 0.7 else "rest_shape"
+    rng = np.random.default_rng([i, 0x5E8])
+    solver = "xpbd" if family == "rest_shape" or rng.random() < 0.75 else "mass_spring"
+    sewn_xpbd = family == "sewn" and solver == "xpbd"
+    grasps = ("random", "lowest", "unfolding") if sewn_xpbd else ("random", "lowest")
+    grasp = grasps[int(rng.integers(len(grasps)))]
+    max_frames = int(rng.integers(60, 201)) if rng.random() < 0.3 else None
+    rig = "product" if rng.random() < 0.6 else "second"
+    return {"index": i, "label": cls, "item_seed": item_seed, "family": family,
+            "solver": solver, "grasp": grasp, "max_frames": max_frames, "rig": rig}  # fmt: skip
+
+
+def quantise(points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) metres -> (P, 3) uint16 in the points' bounding box, and the box (2, 3) float32."""
+    lo, hi = points_m.min(0).astype(np.float32), points_m.max(0).astype(np.float32)
+    span = np.maximum(hi.astype(np.float64) - lo, 1e-9)
+    q = np.rint((points_m - lo) / span * 65535).clip(0, 65535).astype(np.uint16)
+    return q, np.stack([lo, hi])
+
+
+def dequantise(q: np.ndarray, bbox_m: np.ndarray) -> np.ndarray:
+    """The inverse of `quantise`, to within half a step of 1/65535 of the box: float32 metres."""
+    lo, hi = bbox_m.astype(np.float64)
+    return (lo + q.astype(np.float64) / 65535.0 * (hi - lo)).astype(np.float32)
+
+
+def make_row(i: int) -> dict[str, Any]:
+    """Hang, render and fuse configuration i; its quantised 2,048 points and tags."""
+    c = config_of(i)
+    g = GarmentConfig(c["label"], c["item_seed"], c["grasp"], config_seed=i % 2)
+    v, faces = hang_config(g, c["solver"], c["family"], wide=True, max_frames=c["max_frames"])
+    capture, camera = render_with(c["rig"], v, faces, 36, np.random.default_rng([i, 0x5E9]))
+    row = {**c, "camera": camera, "item": f"wide-{c['label']}-{c['item_seed']}"}
+    try:
+        points = fuse_capture(capture, Preprocessing())
+    except ClientError:
+        return {**row, "n_fused": 0, "q": np.zeros((N_POINTS, 3), np.uint16),
+                "bbox": np.zeros((2, 3), np.float32)}  # fmt: skip
+    pick = np.random.default_rng([i, 0x5EA]).choice(len(points), N_POINTS,
+                                                     replace=len(points) < N_POINTS)  # fmt: skip
+    q, bbox = quantise(points[np.sort(pick)].astype(np.float64))
+    return {**row, "n_fused": len(points), "q": q, "bbox": bbox}
+
+
+def _write_shard(path: Path, rows: list[dict[str, Any]]) -> None:
+    arrays: dict[str, Any] = {
+        "index": np.array([r["index"] for r in rows], np.int64),
+        "points_q": np.stack([r["q"] for r in rows]),
+        "bbox_m": np.stack([r["bbox"] for r in rows]),
+        "n_fused": np.array([r["n_fused"] for r in rows], np.int64),
+        **{f: np.array([str(r[f]) for r in rows]) for f in FIELDS},
+    }
+    tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+
+
+def synthesise(out: Path, target: int, shard: int, minutes: float, workers: int) -> int:
+    """Make the missing shards of configurations [0, target) until `minutes` run out."""
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [k for k in range(-(-target // shard)) if not (out / f"shard-{k:05d}.npz").exists()]
+    deadline = time.monotonic() + 60.0 * minutes
+    made = 0
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(workers) as pool, tqdm(total=len(todo) * shard, unit="config") as bar:
+        for k in todo:
+            if time.monotonic() > deadline:
+                break
+            indices = range(k * shard, min((k + 1) * shard, target))
+            rows = []
+            for row in pool.imap(make_row, indices, chunksize=1):
+                rows.append(row)
+                bar.update(1)
+            _write_shard(out / f"shard-{k:05d}.npz", rows)
+            made += len(rows)
+    return made
+
+
+def load_wide_set(root: Path) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
+    """Every stored cloud ((2048, 3) float32 metres, gravity frame) and its tags, fused ones."""
+    clouds: list[np.ndarray] = []
+    tags: dict[str, list] = {f: [] for f in ("index", *FIELDS)}
+    for path in sorted(root.glob("shard-*.npz")):
+        with np.load(path) as npz:
+            for j in np.flatnonzero(npz["n_fused"] > 0):
+                clouds.append(dequantise(npz["points_q"][j], npz["bbox_m"][j]))
+                for f in tags:
+                    tags[f].append(npz[f][j])
+    return clouds, {f: np.array(v) for f, v in tags.items()}
+
+
+def main() -> None:
+    for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("data/wide_set"))
+    ap.add_argument("--target", type=int, default=10_000)
+    ap.add_argument("--shard", type=int, default=100)
+    ap.add_argument("--minutes", type=float, default=60.0, help="stop making shards after this")
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    started = time.perf_counter()
+    made = synthesise(a.out, a.target, a.shard, a.minutes, a.workers)
+    minutes = (time.perf_counter() - started) / 60.0
+    have = len(list(a.out.glob("shard-*.npz"))) * a.shard
+    print(f"made {made} configurations in {minutes:.1f} min ({made / max(minutes, 1e-9):.0f}/min); "
+          f"about {min(have, a.target)} of {a.target} stored in {a.out}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
