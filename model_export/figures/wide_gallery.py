@@ -1,0 +1,68 @@
+"""A gallery of the wide training set, drawn from its stored shards (no rendering).
+
+    python -m model_export.figures.wide_gallery --root data/wide_set \
+        --out reports/figures/wide_set_gallery.png
+
+One row per class, the first stored configurations of each family/solver/rig, fused clouds seen
+from the side (x-z, gripper at the top).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from model_export.datasets.wide_set import load_wide_set  # noqa: E402
+from model_export.garments.hanging import GARMENT_CLASSES  # noqa: E402
+
+COLUMNS = 6
+
+
+def render_gallery(root: Path, out: Path) -> Path:
+    clouds, tags = load_wide_set(root)
+    fig, axes = plt.subplots(len(GARMENT_CLASSES), COLUMNS, figsize=(1.9 * COLUMNS, 2.6 * 5))
+    for r, cls in enumerate(GARMENT_CLASSES):
+        seen: set[tuple[str, str, str]] = set()
+        picks: list[int] = []
+        for j in np.flatnonzero(tags["label"] == cls):
+            kind = (str(tags["family"][j]), str(tags["solver"][j]), str(tags["rig"][j]))
+            if kind not in seen or len(picks) < COLUMNS - len(seen):
+                seen.add(kind)
+                picks.append(int(j))
+            if len(picks) == COLUMNS:
+                break
+        for c, ax in enumerate(axes[r]):
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c >= len(picks):
+                continue
+            k = picks[c]
+            p = clouds[k]
+            ax.scatter(p[:, 0], p[:, 2], s=0.3, c=p[:, 1], cmap="coolwarm")
+            ax.set_aspect("equal")
+            ax.set_title(f"{cls}: {tags['family'][k]}, {tags['solver'][k]}\n"
+                         f"{tags['camera'][k]}, {tags['grasp'][k]} grasp", fontsize=6)  # fmt: skip
+    fig.suptitle(f"Wide training set (synthetic): {len(clouds)} fused clouds stored", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--root", type=Path, default=Path("data/wide_set"))
+    ap.add_argument("--out", type=Path, default=Path("reports/figures/wide_set_gallery.png"))
+    a = ap.parse_args()
+    print(f"wrote {render_gallery(a.root, a.out)}")
+
+
+if __name__ == "__main__":
+    main()
