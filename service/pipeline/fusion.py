@@ -103,7 +103,14 @@ def fuse_crops(
         n_integrated += 1
     if n_integrated == 0:
         raise EmptyPointCloud("no frame had a valid depth pixel inside the region.")
-    mesh = grid.extract_triangle_mesh(weight_threshold=config.weight_threshold)
+    try:
+        mesh = grid.extract_triangle_mesh(weight_threshold=config.weight_threshold)
+    except RuntimeError as exc:
+        # open3d 0.20 fails while attaching colours to a surface with no vertex at all (a few
+        # pixels integrated, no zero crossing): that is an empty cloud, not a server fault.
+        if "has shape {0}" not in str(exc):
+            raise
+        return np.zeros((0, 3), dtype=np.float32)
     points = mesh.vertex.positions.numpy().astype(np.float32)
     # The voxel hash map is filled by parallel threads, so the extraction order varies from run
     # to run; a canonical order makes the seeded sampling, and so the answer, reproducible.

@@ -153,3 +153,12 @@ def test_the_default_region_fuses_the_sample_and_a_region_inside_the_ball_is_emp
 def test_a_region_too_large_to_fuse_cheaply_is_refused(client, sample_every_sixth_frame):
     status, body = _post_with_region(client, sample_every_sixth_frame, {"radius_m": 4.0})
     assert status == 422 and body["code"] == "invalid_meta" and "radius_m" in body["message"]
+
+
+def test_a_region_too_thin_for_a_surface_is_an_empty_cloud_not_a_server_error(
+    client, sample_every_sixth_frame
+):
+    # 1 cm around the axis: a few pixels integrate, but no surface crosses zero in the TSDF.
+    region = {"radius_m": 0.01, "top_m": -0.05, "bottom_m": 0.2, "gripper_ball_radius_m": 0.0}
+    status, body = _post_with_region(client, sample_every_sixth_frame, region)
+    assert status == 422 and body["code"] in ("empty_point_cloud", "empty_region"), body
