@@ -68,14 +68,26 @@ def fit_methods(train: list[Entry], bundle: Bundle, cnn: DepthCnnSettings) -> di
     return models
 
 
-def predict(method: str, model: Any, entries: list[Entry], bundle: Bundle, stride: int) -> tuple:
-    """(S,) predicted class names and (S, C) probabilities (None for the CNN's votes)."""
+def predict(
+    method: str,
+    model: Any,
+    entries: list[Entry],
+    bundle: Bundle,
+    stride: int,
+    features: dict[str, np.ndarray],
+) -> tuple:
+    """(S,) predicted class names and (S, C) probabilities (None for the CNN's votes).
+
+    `features` caches each feature kind of these entries: the shipped bundle and our fitted
+    SVM read the same encoder features."""
     if method == "depth_cnn":
         votes = [vote(model, e.views, stride) for e in entries]
         return np.array([GARMENT_CLASSES[v] for v in votes]), None
     classifier = bundle.classifier if method == "ours_bundle" else model
-    feature_method = "ours" if method == "ours_bundle" else method
-    proba = classifier.probabilities(_features(feature_method, entries, bundle))
+    kind = "ours" if method == "ours_bundle" else method
+    if kind not in features:
+        features[kind] = _features(kind, entries, bundle)
+    proba = classifier.probabilities(features[kind])
     return np.array(classifier.classes)[proba.argmax(1)], proba
 
 
@@ -102,9 +114,11 @@ def evaluate(entries: list[Entry], bundle: Bundle, cnn: DepthCnnSettings,
             continue
         labels = np.array([e.case.label for e in part])
         scored: dict[str, ProtocolResult] = {}
+        features: dict[str, np.ndarray] = {}
         results[source] = {}
         for method in order:
-            pred, proba = predict(method, models[method], part, bundle, cnn.test_views_stride)
+            pred, proba = predict(method, models[method], part, bundle, cnn.test_views_stride,
+                                  features)  # fmt: skip
             scored[method] = score_folds(GARMENT_CLASSES, [labels], [pred])
             results[source][method] = _summary(scored[method], labels)
             if proba is not None:
