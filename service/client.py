@@ -15,6 +15,7 @@ import argparse
 import io
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,28 @@ class GarmentClient:
             raise ServiceAnswerError(r.status_code, code, message)
         answer: dict[str, Any] = r.json()
         return answer
+
+    def close(self) -> None:
+        self.http.close()
+
+    def __enter__(self) -> GarmentClient:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def wait_until_ready(self, timeout_s: float = 60.0, poll_s: float = 0.3) -> bool:
+        """Poll /v2/health/ready until it answers 200 (True) or `timeout_s` passes (False):
+        a controller's start-up wait, a refused connection counting as not yet ready."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                if self.http.get(f"{self.url}/v2/health/ready", timeout=1).status_code == 200:
+                    return True
+            except httpx.TransportError:
+                pass
+            time.sleep(poll_s)
+        return False
 
     def classify_path(self, path: Path, confidence_threshold: float | None = None) -> dict:
         """Load a capture from disk (`load_capture`) and classify it."""

@@ -21,5 +21,9 @@ class Settings(BaseSettings):
     # The whole body must arrive within this; a trickling upload is cut off with 408.
     body_timeout_s: float = 60.0
     max_concurrent_requests: int = 2
+    # Requests beyond the running ones wait here (at most this many, each at most this long)
+    # before 503 overloaded: a burst of a few robots is absorbed, a flood is refused at once.
+    max_queued_requests: int = 8
+    queue_wait_s: float = 2.0
     onnx_threads: int = 2
     log_level: str = "info"

@@ -5,12 +5,12 @@ import os
 import socket
 import subprocess
 import sys
-import time
 
 import httpx
 import pytest
 
 from service.bundle import load_bundle
+from service.client import GarmentClient
 from service.pipeline.flow import classify_cloud, fuse_capture
 from tests.conftest import DEFAULT_BUNDLE, REPO, SAMPLE_CAPTURE
 
@@ -36,19 +36,11 @@ def server(tmp_path_factory):
         [sys.executable, "-m", "service"], cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT
     )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 60
     try:
-        while time.time() < deadline:
-            try:
-                if httpx.get(f"{url}/v2/health/ready", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if proc.poll() is not None:
-                raise RuntimeError(log_path.read_text())
-            time.sleep(0.3)
-        else:
-            raise RuntimeError("the service did not become ready in 60 s")
+        with GarmentClient(url) as client:
+            ready = client.wait_until_ready(60)
+        if not ready:
+            raise RuntimeError("the service did not become ready in 60 s: " + log_path.read_text())
         yield url
     finally:
         proc.terminate()

@@ -12,6 +12,7 @@ import time
 import httpx
 import pytest
 
+from service.client import GarmentClient
 from tests.conftest import REPO, SAMPLE_CAPTURE
 from tests.test_end_to_end import _free_port
 
@@ -38,13 +39,8 @@ def test_sigterm_lets_the_request_in_flight_finish_refuses_new_ones_and_exits_0(
                             stderr=subprocess.STDOUT)  # fmt: skip
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            try:
-                if httpx.get(f"{url}/v2/health/ready", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                time.sleep(0.3)
+        with GarmentClient(url) as client:
+            assert client.wait_until_ready(60)
         body = _multipart("b0undary")
         started = threading.Event()
         answer: dict[str, httpx.Response] = {}

@@ -29,10 +29,11 @@ from typing import Any
 
 import numpy as np
 from joblib import Parallel, delayed
+from scipy.optimize import minimize_scalar
 from sklearn.base import BaseEstimator
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.linear_model import LogisticRegression
-from sklearn.pipeline import make_pipeline
+from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
@@ -50,8 +51,11 @@ DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("fpfh",), ("size
 MODELS = ("svm", "logreg")
 C_GRID = (0.001, 0.003, 0.01, 0.03)
 # "none": a logistic regression's own probabilities; "sigmoid": per class, fitted on each
-# held-out group in turn, the group models averaged.
-CALIBRATIONS = ("none", "sigmoid")
+# held-out group in turn, the group models averaged; "temperature": one temperature for the
+# logistic regression's logits, fitted on the predictions for every group by a model that never
+# saw it (so it is the temperature of families unseen).
+CALIBRATIONS = ("none", "sigmoid", "temperature")
+TEMPERATURE_BOUNDS = (0.05, 20.0)
 WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
 
 Split = tuple[np.ndarray, np.ndarray]
@@ -113,12 +117,48 @@ def fit_recipe(x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
         if c.model != "logreg":
             raise ValueError("only the logistic regression has probabilities of its own")
         return make_model(c.model, c.C).fit(x, labels)
+    if calibration == "temperature":
+        if c.model != "logreg":
+            raise ValueError("a temperature scales a logistic regression's logits")
+        held_logits, held_labels = [], []
+        for train, test in family_splits(groups):
+            part = make_model(c.model, c.C).fit(x[train], labels[train])
+            held_logits.append(part.decision_function(x[test]))
+            held_labels.append(np.searchsorted(part.classes_, labels[test]))
+        model = make_model(c.model, c.C).fit(x, labels)
+        t = fit_temperature(np.concatenate(held_logits), np.concatenate(held_labels))
+        return with_temperature(model, t)
     if calibration != "sigmoid":
         raise ValueError(f"unknown calibration {calibration!r}; known: {list(CALIBRATIONS)}")
     estimator = CalibratedClassifierCV(
         make_model(c.model, c.C), method="sigmoid", cv=family_splits(groups)
     )
     return estimator.fit(x, labels)
+
+
+def fit_temperature(logits: np.ndarray, truth: np.ndarray) -> float:
+    """The temperature T that minimises the negative log-likelihood of softmax(logits / T)."""
+
+    def nll(log_t: float) -> float:
+        z = logits / np.exp(log_t)
+        z = z - z.max(axis=1, keepdims=True)
+        log_p = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+        return float(-log_p[np.arange(len(truth)), truth].mean())
+
+    lo, hi = np.log(TEMPERATURE_BOUNDS)
+    return float(np.exp(minimize_scalar(nll, bounds=(lo, hi), method="bounded").x))
+
+
+def with_temperature(model: Pipeline, t: float) -> Pipeline:
+    """The fitted scaler + logistic regression with its logits divided by `t`: the same
+    estimator type the service already loads, its softmax that of a temperature."""
+    lr = model[-1]
+    if not isinstance(lr, LogisticRegression) or lr.coef_.shape[0] < 3:
+        raise ValueError("a temperature needs a multinomial logistic regression")
+    lr.coef_ = lr.coef_ / t
+    lr.intercept_ = lr.intercept_ / t
+    lr.temperature_ = t  # kept for provenance; predict_proba ignores it
+    return model
 
 
 def held_out_calibration(
@@ -205,7 +245,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  {c.name:36s} mean held-out {mean:.3f}", flush=True)
     # max keeps the first of equals, and simpler candidates come first.
     best_mean, chosen = max(scored, key=lambda r: r[0])
-    options = [k for k in CALIBRATIONS if k != "none" or chosen.model == "logreg"]
+    options = [k for k in CALIBRATIONS if k == "sigmoid" or chosen.model == "logreg"]
     calibrations = {k: held_out_calibration(features, labels, groups, chosen, k) for k in options}
     mean_ece = {k: float(np.mean([v["ece"] for v in r.values()])) for k, r in calibrations.items()}
     calibration = min(options, key=lambda k: mean_ece[k])

@@ -31,7 +31,9 @@ DESCRIPTION = (
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the bundle is loaded and verified when the app starts."""
     settings = settings or Settings()
-    state = ModelState(slots=threading.BoundedSemaphore(settings.max_concurrent_requests))
+    state = ModelState(slots=threading.BoundedSemaphore(settings.max_concurrent_requests),
+                       max_queued=settings.max_queued_requests,
+                       queue_wait_s=settings.queue_wait_s)  # fmt: skip
     metrics = Metrics()
 
     @asynccontextmanager

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -21,6 +21,27 @@ class ModelState:
     slots: threading.BoundedSemaphore
     bundle: Bundle | None = None
     error: str = "the bundle is still loading."
+    # A short bounded queue in front of the slots: at most `max_queued` requests wait, each for
+    # at most `queue_wait_s`; past either, 503 overloaded.
+    max_queued: int = 0
+    queue_wait_s: float = 0.0
+    queued: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def acquire(self) -> bool:
+        """Take a slot now, or wait in the queue for one; False when the queue is full or the
+        wait runs out."""
+        if self.slots.acquire(blocking=False):
+            return True
+        with self.lock:
+            if self.queued >= self.max_queued:
+                return False
+            self.queued += 1
+        try:
+            return self.slots.acquire(timeout=self.queue_wait_s)
+        finally:
+            with self.lock:
+                self.queued -= 1
 
 
 def model_state(request: Request) -> ModelState:
@@ -36,9 +57,10 @@ def ready_bundle(state: Annotated[ModelState, Depends(model_state)]) -> Bundle:
 
 
 def worker_slot(state: Annotated[ModelState, Depends(model_state)]) -> Iterator[None]:
-    """Hold one of the concurrency slots for the request, or 503 overloaded at once."""
-    if not state.slots.acquire(blocking=False):
-        raise Overloaded("every worker is busy; retry in a moment.")
+    """Hold one of the concurrency slots for the request, after a short bounded wait, or 503
+    overloaded."""
+    if not state.acquire():
+        raise Overloaded("every worker is busy and the queue is full; retry in a moment.")
     try:
         yield
     finally:

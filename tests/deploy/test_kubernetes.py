@@ -3,6 +3,10 @@ protected against voluntary disruption."""
 
 from __future__ import annotations
 
+import copy
+
+import kubernetes_validate
+import pytest
 import yaml
 from fastapi.testclient import TestClient
 
@@ -50,3 +54,32 @@ def test_the_autoscaler_and_the_disruption_budget_select_the_deployment():
     assert hpa["minReplicas"] >= 1 and hpa["maxReplicas"] > hpa["minReplicas"]
     assert docs["PodDisruptionBudget"]["spec"]["selector"]["matchLabels"] == labels
     assert docs["Service"]["spec"]["selector"] == labels
+
+
+# The oldest Kubernetes release still in common managed service and the newest one the schemas
+# know; every document must be valid in both, with unknown fields refused (strict).
+KUBERNETES_VERSIONS = ("1.29.0", "1.37.0")
+
+
+def test_every_document_is_valid_against_the_kubernetes_openapi_schemas():
+    docs = list(yaml.safe_load_all((REPO / "deploy" / "kubernetes.yaml").read_text()))
+    assert {d["kind"] for d in docs} == {
+        "Deployment",
+        "Service",
+        "HorizontalPodAutoscaler",
+        "PodDisruptionBudget",
+    }
+    for version in KUBERNETES_VERSIONS:
+        for doc in docs:
+            kubernetes_validate.validate(doc, version, strict=True)
+
+
+def test_the_schema_check_refuses_a_mistyped_field_and_an_unknown_one():
+    deployment = _docs()["Deployment"]
+    mistyped = copy.deepcopy(deployment)
+    mistyped["spec"]["replicas"] = "two"
+    misspelt = copy.deepcopy(deployment)
+    misspelt["spec"]["template"]["spec"]["containers"][0]["readinesProbe"] = {}
+    for broken in (mistyped, misspelt):
+        with pytest.raises(kubernetes_validate.ValidationError):
+            kubernetes_validate.validate(broken, KUBERNETES_VERSIONS[-1], strict=True)

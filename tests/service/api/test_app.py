@@ -1,6 +1,8 @@
 import io
 import json
 import shutil
+import threading
+import time
 import zipfile
 
 import numpy as np
@@ -9,6 +11,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from service.api.app import create_app
+from service.api.dependencies import ModelState
 from service.settings import Settings
 from tests.conftest import sphere_capture
 
@@ -372,8 +375,28 @@ def test_a_missing_or_unusable_request_id_is_replaced_by_a_fresh_one_even_on_ref
 
 
 def test_a_refusal_for_lack_of_a_worker_is_503_overloaded_with_retry_after(tiny_bundle, capture):
-    with TestClient(create_app(Settings(bundle_dir=tiny_bundle, max_concurrent_requests=0))) as c:
+    settings = Settings(bundle_dir=tiny_bundle, max_concurrent_requests=0, queue_wait_s=0.05)
+    with TestClient(create_app(settings)) as c:
         r = c.post("/v1/classify", data={"meta": _meta(capture)},
                    files={"depth": ("d.npy", _npy(_mm(capture)))})  # fmt: skip
     assert r.status_code == 503 and r.json()["code"] == "overloaded"
     assert r.headers["retry-after"] == "1"
+
+
+def test_a_burst_waits_in_a_short_bounded_queue_and_only_the_overflow_is_refused():
+    state = ModelState(slots=threading.BoundedSemaphore(1), max_queued=1, queue_wait_s=5.0)
+    assert state.acquire()  # the one slot is taken
+    waited: list[bool] = []
+    waiter = threading.Thread(target=lambda: waited.append(state.acquire()))
+    waiter.start()
+    deadline = time.monotonic() + 5
+    while state.queued == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert state.queued == 1
+    assert not state.acquire()  # the queue is full: refused at once, not after the wait
+    state.slots.release()  # the running request ends; the queued one gets its slot
+    waiter.join(5)
+    assert waited == [True] and state.queued == 0
+    short = ModelState(slots=threading.BoundedSemaphore(1), max_queued=4, queue_wait_s=0.05)
+    assert short.acquire() and not short.acquire()  # the wait runs out
+    assert short.queued == 0

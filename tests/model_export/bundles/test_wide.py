@@ -1,0 +1,74 @@
+"""The default bundle's calibration: a temperature fitted on the predictions for families a
+model never saw, folded into the logistic regression the service loads."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model_export.bundles.scoring import expected_calibration_error
+from model_export.bundles.wide import (
+    Candidate,
+    fit_recipe,
+    fit_temperature,
+    held_out_calibration,
+    make_model,
+)
+from service.pipeline.encoder import FEATURE_DIM
+
+
+def _softmax(z: np.ndarray) -> np.ndarray:
+    z = z - z.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+def _families(seed: int = 0, per: int = 150) -> tuple:
+    """Five classes in three families: well separated class means, each family shifted, so a
+    strongly regularised logistic regression is under-confident on every one."""
+    rng = np.random.default_rng(seed)
+    means = rng.normal(0.0, 1.0, (5, FEATURE_DIM))
+    x, y, fam = [], [], []
+    for f in range(3):
+        shift = rng.normal(0.0, 0.3, FEATURE_DIM)
+        for c in range(5):
+            x.append(means[c] + shift + rng.normal(0.0, 1.5, (per, FEATURE_DIM)))
+            y += [f"class{c}"] * per
+            fam += [f] * per
+    fam_a = np.array(fam)
+    groups = {f"family {f}": fam_a == f for f in range(3)}
+    return np.concatenate(x), np.array(y), groups
+
+
+def test_the_fitted_temperature_recovers_a_known_one():
+    rng = np.random.default_rng(1)
+    logits = rng.normal(0.0, 3.0, (4000, 5))
+    truth = np.array([rng.choice(5, p=p) for p in _softmax(logits / 2.5)])
+    assert fit_temperature(logits, truth) == pytest.approx(2.5, rel=0.1)
+
+
+def test_a_temperature_only_rescales_the_logistic_regressions_logits():
+    x, y, groups = _families()
+    c = Candidate((), "logreg", 0.001)
+    plain = make_model(c.model, c.C).fit(x, y)
+    scaled = fit_recipe(x, y, groups, c, "temperature")
+    t = scaled[-1].temperature_
+    assert t < 1.0  # the regularised model is under-confident, the temperature sharpens it
+    np.testing.assert_allclose(
+        scaled.predict_proba(x), _softmax(plain.decision_function(x) / t), atol=1e-9
+    )
+    np.testing.assert_array_equal(scaled.predict(x), plain.predict(x))
+
+
+def test_on_held_out_families_the_temperature_is_better_calibrated_than_none():
+    x, y, groups = _families()
+    c = Candidate((), "logreg", 0.001)
+    none = held_out_calibration(x, y, groups, c, "none")
+    temp = held_out_calibration(x, y, groups, c, "temperature")
+    assert np.mean([v["ece"] for v in temp.values()]) < np.mean([v["ece"] for v in none.values()])
+    assert [v["accuracy"] for v in temp.values()] == [v["accuracy"] for v in none.values()]
+
+
+def test_the_scoring_ece_is_zero_for_perfectly_calibrated_certainty():
+    proba = np.eye(5)[np.arange(50) % 5]
+    assert expected_calibration_error(proba, np.arange(50) % 5)[0] == pytest.approx(0.0)
