@@ -187,13 +187,20 @@ def held_out_calibration(
 
 
 def wide_features(
-    root: Path, encoder_path: Path, cache: Path, workers: int, shards: int | None = None
+    root: Path,
+    encoder_path: Path,
+    cache: Path,
+    workers: int,
+    shards: int | None = None,
+    prep_bundle: Path | None = None,
 ) -> tuple:
     """Features with every descriptor of each stored wide cloud, labels and tags.
 
-    Cached per shard (shards never change once written) under the encoder's hash."""
-    prep = replace(load_bundle(encoder_path.parent, threads=1).preprocessing,
-                   descriptors=DESCRIPTORS)  # fmt: skip
+    The preprocessing is that of the bundle at `prep_bundle` (default: the encoder's folder;
+    a fine-tuned encoder keeps its base bundle's). Cached per shard (shards never change once
+    written) under the encoder's hash."""
+    base = load_bundle(prep_bundle or encoder_path.parent, threads=1)
+    prep = replace(base.preprocessing, descriptors=DESCRIPTORS)
     tag = sha256_file(encoder_path)[:12]
     (cache / tag).mkdir(parents=True, exist_ok=True)
     loaded = [(path, *load_shard(path)) for path in shard_paths(root)[:shards]]

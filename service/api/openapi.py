@@ -29,8 +29,13 @@ def document(app: FastAPI) -> dict[str, Any]:
     }
     ref = media["schema"]["$ref"].rsplit("/", 1)[-1]
     form = components[ref]
-    form["properties"]["meta"]["contentMediaType"] = "application/json"
-    form["properties"]["meta"]["contentSchema"] = {"$ref": "#/components/schemas/ClassifyMeta"}
+    # The part is a JSON document (the encoding says so): described by its schema, not as a
+    # string, so that a contract test generates metas, not arbitrary text.
+    form["properties"]["meta"] = {
+        "$ref": "#/components/schemas/ClassifyMeta",
+        "description": "The capture's intrinsics, depth unit and poses: a JSON object, sent as a "
+        "form field or a file part (encoding contentType application/json).",
+    }
     return schema
 
 

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from service.errors import ERROR_CODES
+from service.pipeline.capture import MAX_FOCAL_PX, MIN_FOCAL_PX, MIN_SIDE_PX
 from service.pipeline.segment import MAX_BOTTOM_M, MAX_RADIUS_M, MAX_TOP_M
 
 Matrix4 = list[list[float]]
@@ -33,8 +34,10 @@ class IntrinsicsIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    fx: float | None = Field(default=None, gt=0, description="Focal length along x, pixels.")
-    fy: float | None = Field(default=None, gt=0, description="Focal length along y, pixels.")
+    fx: float | None = Field(default=None, ge=MIN_FOCAL_PX, le=MAX_FOCAL_PX,
+                             description="Focal length along x, pixels.")  # fmt: skip
+    fy: float | None = Field(default=None, ge=MIN_FOCAL_PX, le=MAX_FOCAL_PX,
+                             description="Focal length along y, pixels.")  # fmt: skip
     cx: float | None = Field(default=None, description="Principal point x, pixels.")
     cy: float | None = Field(default=None, description="Principal point y, pixels.")
     K: list[float] | None = Field(
@@ -44,8 +47,8 @@ class IntrinsicsIn(BaseModel):
         description="sensor_msgs/CameraInfo K, row-major [fx 0 cx; 0 fy cy; 0 0 1], instead of "
         "fx, fy, cx, cy.",
     )
-    width: int = Field(gt=0, le=4096, description="Image width, pixels.")
-    height: int = Field(gt=0, le=4096, description="Image height, pixels.")
+    width: int = Field(ge=MIN_SIDE_PX, le=4096, description="Image width, pixels.")
+    height: int = Field(ge=MIN_SIDE_PX, le=4096, description="Image height, pixels.")
 
     @model_validator(mode="after")
     def _one_form(self) -> IntrinsicsIn:
@@ -58,8 +61,8 @@ class IntrinsicsIn(BaseModel):
             k = self.K
             if k[1] != 0 or k[3] != 0 or k[6] != 0 or k[7] != 0 or k[8] != 1:
                 raise ValueError("K must be [fx, 0, cx, 0, fy, cy, 0, 0, 1] (no skew)")
-            if k[0] <= 0 or k[4] <= 0:
-                raise ValueError("K's fx and fy must be positive")
+            if not all(MIN_FOCAL_PX <= f <= MAX_FOCAL_PX for f in (k[0], k[4])):
+                raise ValueError(f"K's fx and fy must lie in [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}]")
         return self
 
     def pinhole(self) -> tuple[float, float, float, float]:

@@ -11,6 +11,14 @@ from service.errors import InvalidCapture
 RIGIDITY_TOL = 1e-4
 MAX_FRAMES = 360
 MAX_PIXELS = 1280 * 1024
+MIN_SIDE_PX = 2
+# Bounds that no depth camera in a robot cell comes near, so that no arithmetic overflows:
+# focal lengths in pixels, the principal point at most one image size outside the image,
+# poses within a kilometre of the world origin, depths beyond MAX_DEPTH_M taken as invalid.
+MIN_FOCAL_PX = 1.0
+MAX_FOCAL_PX = 1e5
+MAX_TRANSLATION_M = 1000.0
+MAX_DEPTH_M = 20.0
 
 
 @dataclass(frozen=True)
@@ -65,6 +73,8 @@ def check_rigid(T: np.ndarray, name: str) -> np.ndarray:
         raise InvalidCapture(f"{name} must be 4x4 matrices, got shape {tuple(T.shape)}.")
     if not np.all(np.isfinite(T)):
         raise InvalidCapture(f"{name} contains NaN or infinite values.")
+    if np.abs(T[:, :3, 3]).max(initial=0.0) > MAX_TRANSLATION_M:
+        raise InvalidCapture(f"{name} places a frame more than {MAX_TRANSLATION_M:g} m away.")
     R = T[:, :3, :3]
     eye = np.einsum("nij,nkj->nik", R, R)
     orth_err = np.abs(eye - np.eye(3)).max(axis=(1, 2))
@@ -104,7 +114,7 @@ def validate_capture(
         raise InvalidCapture("depth holds no frame.")
     if n > MAX_FRAMES:
         raise InvalidCapture(f"depth holds {n} frames; at most {MAX_FRAMES} are accepted.")
-    if h * w > MAX_PIXELS or h < 2 or w < 2:
+    if h * w > MAX_PIXELS or h < MIN_SIDE_PX or w < MIN_SIDE_PX:
         raise InvalidCapture(f"depth frames of {w}x{h} pixels are outside the accepted sizes.")
     if depth_m.dtype != np.float32:
         raise InvalidCapture(f"depth in metres must be float32, got {depth_m.dtype}.")
@@ -116,6 +126,14 @@ def validate_capture(
         raise InvalidCapture("intrinsics fx and fy must be positive.")
     if not all(np.isfinite([intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy])):
         raise InvalidCapture("intrinsics must be finite numbers.")
+    if not all(MIN_FOCAL_PX <= f <= MAX_FOCAL_PX for f in (intrinsics.fx, intrinsics.fy)):
+        raise InvalidCapture(
+            f"intrinsics fx and fy must lie between {MIN_FOCAL_PX:g} and {MAX_FOCAL_PX:g} pixels."
+        )
+    if not (-w <= intrinsics.cx <= 2 * w and -h <= intrinsics.cy <= 2 * h):
+        raise InvalidCapture(
+            "the principal point (cx, cy) lies more than one image size outside the image."
+        )
     T_c = np.asarray(T_world_camera, dtype=np.float64)
     if T_c.shape == (4, 4):
         T_c = np.broadcast_to(T_c, (n, 4, 4)).copy()
@@ -125,7 +143,8 @@ def validate_capture(
         raise InvalidCapture(f"T_world_camera holds {T_c.shape[0]} poses for {n} depth frames.")
     if T_g.shape[0] != n:
         raise InvalidCapture(f"T_world_gripper holds {T_g.shape[0]} poses for {n} depth frames.")
-    depth_m = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, np.float32(0.0))
+    valid = np.isfinite(depth_m) & (depth_m > 0) & (depth_m <= MAX_DEPTH_M)
+    depth_m = np.where(valid, depth_m, np.float32(0.0))
     return Capture(
         depth_m=depth_m.astype(np.float32, copy=False),
         intrinsics=intrinsics,

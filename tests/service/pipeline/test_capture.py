@@ -44,3 +44,33 @@ def test_a_reflection_is_not_a_rigid_transform():
     T = np.diag([1.0, 1.0, -1.0, 1.0])
     with pytest.raises(InvalidCapture, match="rigid"):
         validate_capture(np.ones((1, 24, 32), np.float32), INTR, T, _poses(1))
+
+
+def _far(n: int) -> np.ndarray:
+    T = _poses(n)
+    T[:, 0, 3] = 1e6
+    return T
+
+
+@pytest.mark.parametrize(
+    ("intr", "Tg", "needle"),
+    [
+        (Intrinsics(fx=1e-300, fy=100.0, cx=16.0, cy=12.0, width=32, height=24), _poses(1),
+         "fx and fy must lie between"),
+        (Intrinsics(fx=100.0, fy=1e9, cx=16.0, cy=12.0, width=32, height=24), _poses(1),
+         "fx and fy must lie between"),
+        (Intrinsics(fx=100.0, fy=100.0, cx=-1e7, cy=12.0, width=32, height=24), _poses(1),
+         "principal point"),
+        (INTR, _far(1), "more than 1000 m away"),
+    ],
+)  # fmt: skip
+def test_intrinsics_and_poses_that_would_overflow_the_arithmetic_are_refused(intr, Tg, needle):
+    with pytest.raises(InvalidCapture, match=needle):
+        validate_capture(np.ones((1, 24, 32), np.float32), intr, np.eye(4), Tg)
+
+
+def test_depths_beyond_any_sensors_range_are_invalid_pixels():
+    d = np.ones((1, 24, 32), np.float32)
+    d[0, 0, :3] = (3e38, 25.0, 19.0)
+    cap = validate_capture(d, INTR, np.eye(4), _poses(1))
+    assert cap.depth_m[0, 0, :3].tolist() == [0.0, 0.0, 19.0]
