@@ -9,7 +9,7 @@ COPY service ./service
 COPY model_export ./model_export
 RUN pip install --no-cache-dir .
 COPY bundles ./bundles
-ENV GARMENT_HOST=0.0.0.0 GARMENT_PORT=8000 GARMENT_BUNDLE_DIR=/app/bundles/default
+ENV GARMENT_HOST=0.0.0.0 GARMENT_PORT=8000 GARMENT_BUNDLE_DIR=/app/bundles/default MALLOC_ARENA_MAX=2
 EXPOSE 8000
 USER nobody
 HEALTHCHECK --interval=10s --timeout=3s CMD python -c "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8000/v2/health/ready').status!=200)"

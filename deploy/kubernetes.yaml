@@ -27,6 +27,7 @@ spec:
             - {name: GARMENT_MAX_BODY_BYTES, value: "268435456"}
             - {name: HOME, value: /tmp}
             - {name: TMPDIR, value: /tmp}
+            - {name: MALLOC_ARENA_MAX, value: "2"}  # RSS: reports/soak.json
           securityContext:
             readOnlyRootFilesystem: true
             allowPrivilegeEscalation: false

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 from tests.conftest import REPO
 
@@ -26,3 +27,16 @@ def test_a_short_soak_gets_only_expected_answers_and_reports_rss(tiny_bundle, tm
     assert report["exit_code"] == 0
     rss = report["rss_mb"]
     assert 0 < rss["after_warm_up_min"] <= rss["after_warm_up_max"] <= rss["peak"]
+    assert isinstance(rss["drift"], float) and report["malloc_arena_max"] == "2"
+
+
+def test_every_way_of_running_the_service_sets_two_malloc_arenas():
+    lines = {"Dockerfile": "MALLOC_ARENA_MAX=2",
+             "deploy/garment-classifier.service": "MALLOC_ARENA_MAX=2",
+             "scripts/serve.sh": 'MALLOC_ARENA_MAX="${MALLOC_ARENA_MAX:-2}"'}  # fmt: skip
+    for path, line in lines.items():
+        assert line in (REPO / path).read_text(), path
+    docs = yaml.safe_load_all((REPO / "deploy" / "kubernetes.yaml").read_text())
+    (deployment,) = [d for d in docs if d["kind"] == "Deployment"]
+    (container,) = deployment["spec"]["template"]["spec"]["containers"]
+    assert {"name": "MALLOC_ARENA_MAX", "value": "2"} in container["env"]
