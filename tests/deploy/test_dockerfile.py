@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import subprocess
 
 from tests.conftest import REPO
 
@@ -47,3 +48,15 @@ def test_it_runs_as_a_non_root_user_pip_keeps_no_cache_and_the_healthcheck_asks_
     (health,) = [i for i in joined if i.startswith("HEALTHCHECK ")]
     assert "/v2/health/ready" in health
     assert any(i.startswith("COPY bundles") for i in joined)
+
+
+def test_the_container_smoke_script_parses_and_the_build_context_is_only_what_is_copied():
+    script = REPO / "scripts" / "container_smoke.sh"
+    subprocess.run(["bash", "-n", str(script)], check=True)
+    ignore = (REPO / ".dockerignore").read_text().split()
+    copied = {"pyproject.toml", "README.md", "service", "model_export", "bundles"}
+    assert ignore[ignore.index("*") + 1 :][: len(copied)] == [f"!{c}" for c in
+        ("pyproject.toml", "README.md", "service", "model_export", "bundles")]  # fmt: skip
+    for line in (REPO / "Dockerfile").read_text().splitlines():
+        if line.startswith("COPY "):
+            assert set(line.split()[1:-1]) <= copied, line
