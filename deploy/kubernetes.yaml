@@ -35,8 +35,10 @@ spec:
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
           resources:
-            requests: {cpu: "2", memory: 2Gi}
-            limits: {cpu: "2", memory: 4Gi}
+            # Memory from the measured RSS under 10 clients (benchmarks/soak.py, reports/soak.json):
+            # at most 728 MiB after the warm-up, peak 763 MiB; the limit leaves 1.7x the peak.
+            requests: {cpu: "2", memory: 768Mi}
+            limits: {cpu: "2", memory: 1280Mi}
           livenessProbe:
             httpGet: {path: /v2/health/live, port: 8000}
           readinessProbe:

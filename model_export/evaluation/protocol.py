@@ -16,7 +16,9 @@ give its overall 0.82, while their plain mean is 0.75. The per-iteration mean is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from sklearn.metrics import confusion_matrix
@@ -88,6 +90,7 @@ def leave_one_garment_out(
     items: np.ndarray,
     classes: tuple[str, ...],
     grid: tuple[float, ...] = C_GRID,
+    model: Callable[[float], Any] = linear_svm,
 ) -> ProtocolResult:
     """Run the protocol.
 
@@ -97,15 +100,18 @@ def leave_one_garment_out(
     labels : (S,) class names.
     items : (S,) garment item ids (a configuration belongs to one item).
     classes : class order of the confusion matrix.
+    grid : the C values the inner leave-one-out chooses from (one value: no inner search).
+    model : an untrained classifier for a C (the paper's linear SVM by default).
     """
     truths, predictions, chosen = [], [], []
     for test in protocol_folds(labels, items):
         train = ~test
-        inner = protocol_splits(labels[train], items[train])
-        C, _ = choose_c(features[train], labels[train], inner, grid)
+        if len(grid) == 1:
+            C = grid[0]
+        else:
+            inner = protocol_splits(labels[train], items[train])
+            C, _ = choose_c(features[train], labels[train], inner, grid)
         chosen.append(C)
-        predictions.append(
-            linear_svm(C).fit(features[train], labels[train]).predict(features[test])
-        )
+        predictions.append(model(C).fit(features[train], labels[train]).predict(features[test]))
         truths.append(labels[test])
     return score_folds(classes, truths, predictions, tuple(chosen))

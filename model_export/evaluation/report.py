@@ -27,6 +27,7 @@ METHODS = {
     "wide_encoder": "Encoder alone, wide set",
     "wide_fpfh_size": "Size + FPFH alone, wide set",
     "ours": "Ours: pretrained k-NN encoder + SVM",
+    "default_recipe": "Default bundle's recipe: encoder + size + FPFH, logistic regression",
     "fpfh": "FPFH (mean+std pooled) + SVM",
     "d2": "D2 shape distribution + SVM",
     "random_encoder": "Random-weights encoder + SVM",

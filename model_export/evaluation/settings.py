@@ -26,6 +26,9 @@ class EvaluationSettings:
         Path("data/garment_sets/garments_first.npz"),
         Path("data/garment_sets/garments_second.npz"),
     )
+    # The bundle whose recipe (descriptors, logistic regression and its C, from bundle.json) is
+    # also run through the protocol, beside the paper's SVM; None leaves it out.
+    recipe_bundle: Path | None = Path("bundles/default")
     items_per_class: int | None = None
     configs_per_item: int | None = None
     capture: CaptureSettings = field(default_factory=CaptureSettings)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from model_export.bundles.features import encoder_features
+from model_export.bundles.wide import make_model
 from model_export.datasets.replicas import (
     DATASETS,
     MANIFEST_NAME,
@@ -74,12 +77,27 @@ def hang(s: EvaluationSettings, configs: list[ReplicaConfig]) -> None:
         run_tasks(s.replicas_root, tasks, s.workers)
 
 
+def recipe_of(s: EvaluationSettings) -> dict[str, Any] | None:
+    """The recipe bundle's {descriptors, model, C} (bundles.wide writes it), or None."""
+    if s.recipe_bundle is None:
+        return None
+    manifest = json.loads((s.recipe_bundle / "bundle.json").read_text())
+    recipe: dict[str, Any] = manifest["provenance"]["classifier"]["recipe"]
+    return recipe
+
+
 def features_of(fused: FusedSet, s: EvaluationSettings, encoder, prep) -> tuple[dict, dict]:
-    """Every SVM method's (S, D) features, and the seconds per configuration each took."""
+    """Every method's (S, D) features, and the seconds per configuration each took."""
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     out = {"ours": encoder_features(fused.clouds, encoder, prep)}
     seconds["ours"] = time.perf_counter() - t
+    recipe = recipe_of(s)
+    if recipe is not None:
+        t = time.perf_counter()
+        described = replace(prep, descriptors=tuple(recipe["descriptors"]))
+        out["default_recipe"] = encoder_features(fused.clouds, encoder, described)
+        seconds["default_recipe"] = time.perf_counter() - t
     t = time.perf_counter()
     out.update(handcrafted_features(fused.clouds, prep))
     seconds["fpfh+d2"] = time.perf_counter() - t
@@ -96,6 +114,7 @@ def svm_protocols(
     items: np.ndarray,
     datasets: np.ndarray,
     workers: int,
+    recipe: dict[str, Any] | None = None,
 ) -> tuple[dict[str, dict], dict[str, Any]]:
     """Every SVM method's protocol result and the calibration of ours, per evaluation.
 
@@ -110,7 +129,13 @@ def svm_protocols(
         y, g = labels[idx], items[idx]
         classes = tuple(c for c in GARMENT_CLASSES if c in set(y))
         for method, f in features.items():
-            tasks.append(delayed(leave_one_garment_out)(f[idx], y, g, classes))
+            if method == "default_recipe" and recipe is not None:
+                # The recipe as shipped: its model and C, fitted on the other garments.
+                model = partial(make_model, str(recipe["model"]))
+                c_fixed = (float(recipe["C"]),)
+                tasks.append(delayed(leave_one_garment_out)(f[idx], y, g, classes, c_fixed, model))
+            else:
+                tasks.append(delayed(leave_one_garment_out)(f[idx], y, g, classes))
             keys.append((name, method))
         tasks.append(delayed(calibration_protocol)(features["ours"][idx], y, g, classes))
         keys.append((name, "calibration"))
@@ -158,7 +183,8 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
     datasets = np.array([c.dataset for c in fused.configs])
     labels, items = fused.labels, fused.items
 
-    results, calibrations = svm_protocols(features, labels, items, datasets, s.workers)
+    results, calibrations = svm_protocols(features, labels, items, datasets, s.workers,
+                                          recipe_of(s))  # fmt: skip
     lap("svm_protocols_and_calibration")
     svm_s = stages["svm_protocols_and_calibration"]
     cnn_cost = []
@@ -171,7 +197,8 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         cnn = depth_cnn_protocol([fused.view_depth_m[i] for i in idx], y, g, classes, cnn_settings)
         results[name]["depth_cnn"] = cnn.result
         cnn_cost += list(zip(cnn.train_s_per_fold, cnn.train_views_per_fold, strict=True))
-    order = ["ours", "fpfh", "d2", "random_encoder", "depth_cnn"]
+    order = [m for m in ("ours", "default_recipe", "fpfh", "d2", "random_encoder", "depth_cnn")
+             if m in next(iter(results.values()))]  # fmt: skip
     results = {n: {m: r[m] for m in order} for n, r in results.items()}
     lap("depth_cnn")
 

@@ -4,6 +4,7 @@ protected against voluntary disruption."""
 from __future__ import annotations
 
 import copy
+import json
 
 import kubernetes_validate
 import pytest
@@ -83,3 +84,24 @@ def test_the_schema_check_refuses_a_mistyped_field_and_an_unknown_one():
     for broken in (mistyped, misspelt):
         with pytest.raises(kubernetes_validate.ValidationError):
             kubernetes_validate.validate(broken, KUBERNETES_VERSIONS[-1], strict=True)
+
+
+def _mib(quantity: str) -> float:
+    units = {"Ki": 1 / 1024, "Mi": 1.0, "Gi": 1024.0}
+    for suffix, factor in units.items():
+        if quantity.endswith(suffix):
+            return float(quantity[: -len(suffix)]) * factor
+    return float(quantity) / 2**20
+
+
+def test_memory_is_sized_from_the_measured_rss_of_the_soak_run():
+    """Request at least the RSS seen under 10 clients after the warm-up, limit at least 1.5x its
+    peak (reports/soak.json, `benchmarks/soak.py`), and neither wasteful (within 3x)."""
+    soak = json.loads((REPO / "reports" / "soak.json").read_text())["rss_mb"]
+    pod = _docs()["Deployment"]["spec"]["template"]["spec"]
+    resources = pod["containers"][0]["resources"]
+    request, limit = _mib(resources["requests"]["memory"]), _mib(resources["limits"]["memory"])
+    # /proc's VmRSS is in KiB, so the soak's figures are MiB.
+    assert request >= soak["after_warm_up_max"]
+    assert limit >= 1.5 * soak["peak"]
+    assert limit <= 3 * soak["peak"] and request <= limit

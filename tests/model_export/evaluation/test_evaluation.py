@@ -15,7 +15,7 @@ from model_export.evaluation.run import main, parse_settings
 from model_export.evaluation.selection import select_configs
 
 REPO = Path(__file__).resolve().parents[3]
-METHODS = ("ours", "fpfh", "d2", "random_encoder", "depth_cnn")
+METHODS = ("ours", "default_recipe", "fpfh", "d2", "random_encoder", "depth_cnn")
 
 
 CHECK_SET = REPO / "data" / "garment_sets" / "garments_first.npz"
