@@ -318,6 +318,27 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def bundle_figures(report: dict[str, Any], method: str) -> dict[str, Any]:
+    """A bundle's own figures from a benchmark report, as its bundle.json carries them."""
+    out: dict[str, Any] = {"report": "reports/generalization.md", "command": report["command"]}
+    d = report["in_distribution"][method]
+    out["in_distribution"] = {"overall": d["overall"], "ece": d["ece"]}
+    for source, v in report["sources"].items():
+        out[source] = {"overall": v[method]["overall"], "per_class": v[method]["per_class"],
+                       "ece": v[method]["ece"]}  # fmt: skip
+    return out
+
+
+def attach_figures(report: dict[str, Any], folders: dict[str, Path]) -> None:
+    """Write each bundle's figures into its bundle.json (`provenance.cross_design_benchmark`).
+    bundle.json is not among the files whose hashes the manifest checks."""
+    for method, folder in folders.items():
+        path = folder / "bundle.json"
+        manifest = json.loads(path.read_text())
+        manifest["provenance"]["cross_design_benchmark"] = bundle_figures(report, method)
+        path.write_text(json.dumps(manifest, indent=2) + "\n")
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -333,8 +354,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--reports", type=Path, default=Path("reports"))
     ap.add_argument("--foreign", type=Path, help="folder of the foreign meshes (default shared/)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--attach-only", action="store_true",
+                    help="only write the figures of reports/generalization.json into both "
+                    "bundles' bundle.json (after a bundle is rewritten)")  # fmt: skip
     argv = sys.argv[1:] if argv is None else argv
     a = ap.parse_args(argv)
+    folders = {"default_bundle": a.bundle, "paper_bundle": a.paper_bundle}
+    if a.attach_only:
+        stored: dict[str, Any] = json.loads((a.reports / "generalization.json").read_text())
+        attach_figures(stored, folders)
+        return stored
     started = time.perf_counter()
     bundles = {"default_bundle": load_bundle(a.bundle, threads=1),
                "paper_bundle": load_bundle(a.paper_bundle, threads=1)}  # fmt: skip
@@ -363,6 +392,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a.reports.mkdir(parents=True, exist_ok=True)
     (a.reports / "generalization.json").write_text(json.dumps(report, indent=1) + "\n")
     (a.reports / "generalization.md").write_text(markdown(report))
+    if not a.reduced:
+        attach_figures(report, folders)
     for name, v in {"in_distribution": report["in_distribution"], **report["sources"]}.items():
         print(f"  {name}: " + ", ".join(f"{m} {v[m]['overall']:.2f}" for m in report["methods"]))
     return report

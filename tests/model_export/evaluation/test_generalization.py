@@ -141,3 +141,21 @@ def test_the_default_bundles_fit_and_choice_cannot_reach_the_foreign_meshes():
         assert graph[builder] and not reachable(builder) & banned, builder
     # The check sees real imports: the benchmark does reach them.
     assert reachable("model_export.evaluation.generalization") & banned == banned
+
+
+def test_each_bundle_gets_its_own_figures_and_stays_loadable(tmp_path, tiny_bundle):
+    import shutil
+
+    from service.bundle import load_bundle
+
+    folder = tmp_path / "bundle"
+    shutil.copytree(tiny_bundle, folder)
+    row = {"overall": 0.5, "per_class": {"pants": 0.5}, "ece": 0.1}
+    report = {"command": "python -m model_export.evaluation.generalization",
+              "in_distribution": {"default_bundle": {**row, "overall": 0.9}},
+              "sources": {"foreign_meshes": {"default_bundle": row}}}  # fmt: skip
+    generalization.attach_figures(report, {"default_bundle": folder})
+    figures = json.loads((folder / "bundle.json").read_text())["provenance"]
+    assert figures["cross_design_benchmark"]["in_distribution"] == {"overall": 0.9, "ece": 0.1}
+    assert figures["cross_design_benchmark"]["foreign_meshes"] == row
+    load_bundle(folder, threads=1)  # the hashes the manifest checks are untouched
