@@ -90,7 +90,7 @@ def leave_one_garment_out(
     items: np.ndarray,
     classes: tuple[str, ...],
     grid: tuple[float, ...] = C_GRID,
-    model: Callable[[float], Any] = linear_svm,
+    model: Callable[[float], Any] | None = None,
 ) -> ProtocolResult:
     """Run the protocol.
 
@@ -101,8 +101,9 @@ def leave_one_garment_out(
     items : (S,) garment item ids (a configuration belongs to one item).
     classes : class order of the confusion matrix.
     grid : the C values the inner leave-one-out chooses from (one value: no inner search).
-    model : an untrained classifier for a C (the paper's linear SVM by default).
+    model : an untrained classifier for a C (None: the paper's linear SVM).
     """
+    make = model or linear_svm
     truths, predictions, chosen = [], [], []
     for test in protocol_folds(labels, items):
         train = ~test
@@ -112,6 +113,6 @@ def leave_one_garment_out(
             inner = protocol_splits(labels[train], items[train])
             C, _ = choose_c(features[train], labels[train], inner, grid)
         chosen.append(C)
-        predictions.append(model(C).fit(features[train], labels[train]).predict(features[test]))
+        predictions.append(make(C).fit(features[train], labels[train]).predict(features[test]))
         truths.append(labels[test])
     return score_folds(classes, truths, predictions, tuple(chosen))
