@@ -400,3 +400,27 @@ def test_a_burst_waits_in_a_short_bounded_queue_and_only_the_overflow_is_refused
     short = ModelState(slots=threading.BoundedSemaphore(1), max_queued=4, queue_wait_s=0.05)
     assert short.acquire() and not short.acquire()  # the wait runs out
     assert short.queued == 0
+
+
+@pytest.mark.parametrize("fault", ["missing", "unreadable"])
+def test_a_missing_or_unreadable_classifier_leaves_the_service_up_unready_with_a_log_line(
+    tiny_bundle, tmp_path, caplog, fault
+):
+    from service.bundle import sha256_file
+
+    bad = tmp_path / fault
+    shutil.copytree(tiny_bundle, bad)
+    target = bad / "classifier.joblib"
+    if fault == "missing":
+        target.unlink()
+    else:  # garbage whose hash the manifest is told, so only the unpickling can fail
+        target.write_bytes(b"not a pickle at all")
+        manifest = json.loads((bad / "bundle.json").read_text())
+        manifest["files"]["classifier.joblib"] = sha256_file(target)
+        (bad / "bundle.json").write_text(json.dumps(manifest))
+    with caplog.at_level("ERROR"), TestClient(create_app(Settings(bundle_dir=bad))) as c:
+        assert c.get("/v2/health/live").status_code == 200
+        r = c.get("/v2/health/ready")
+        assert r.status_code == 503 and r.json()["code"] == "not_ready"
+        assert "classifier.joblib" in r.json()["message"]
+    assert any("classifier.joblib" in rec.getMessage() for rec in caplog.records)
