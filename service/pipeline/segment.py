@@ -128,29 +128,31 @@ def segment_frame(
         return None
     u0, v0, u1, v1, z_near, z_far = box
     crop = depth_m[v0:v1, u0:u1]
-    # Every point of the region has a camera depth inside its corners' range, so the wall
-    # and the floor behind or before it are dropped before any back-projection.
-    vv, uu = np.nonzero((crop >= z_near) & (crop <= z_far))
-    if vv.size == 0:
-        return None
-    z = crop[vv, uu].astype(np.float32)
-    x = (uu.astype(np.float32) + np.float32(u0 - intrinsics.cx)) * z / np.float32(intrinsics.fx)
-    y = (vv.astype(np.float32) + np.float32(v0 - intrinsics.cy)) * z / np.float32(intrinsics.fy)
-    R = T_world_camera[:3, :3].astype(np.float32)
-    # Work relative to the gripper, in float32: metre-scale offsets lose nothing that matters.
-    t = (T_world_camera[:3, 3] - p_gripper).astype(np.float32)
-    d = np.stack([x, y, z], axis=1) @ R.T + t
-    radial2 = d[:, 0] ** 2 + d[:, 1] ** 2
-    keep = (
-        (radial2 <= region.radius_m**2)
-        & (d[:, 2] <= region.top_m)
-        & (d[:, 2] >= -region.bottom_m)
-        & (np.einsum("ij,ij->i", d, d) > region.gripper_ball_radius_m**2)
+    # One pass over the crop's pixels, relative to the gripper, in float32 (metre-scale
+    # offsets lose nothing that matters): a pixel's point is z * (R @ ray) + t, and the ray's
+    # rotated components are sums of a per-column and a per-row term, so no pixel is gathered
+    # before the region test.
+    f32 = np.float32
+    ray_x = (np.arange(u0, u1, dtype=f32) - f32(intrinsics.cx)) / f32(intrinsics.fx)
+    ray_y = (np.arange(v0, v1, dtype=f32) - f32(intrinsics.cy)) / f32(intrinsics.fy)
+    R = T_world_camera[:3, :3].astype(f32)
+    t = (T_world_camera[:3, 3] - p_gripper).astype(f32)
+    dx, dy, dz = (
+        crop * (R[i, 0] * ray_x[None, :] + (R[i, 1] * ray_y[:, None] + R[i, 2])) + t[i]
+        for i in range(3)
     )
-    if not keep.any():
+    radial2 = dx * dx + dy * dy
+    # Every point of the region has a camera depth inside its corners' range, so the wall
+    # and the floor behind or before it are dropped by the first test.
+    keep = (crop >= z_near) & (crop <= z_far)
+    keep &= radial2 <= f32(region.radius_m**2)
+    keep &= dz <= f32(region.top_m)
+    keep &= dz >= f32(-region.bottom_m)
+    keep &= (radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2)
+    rows, cols = np.nonzero(keep)
+    if rows.size == 0:
         return None
-    masked = np.zeros_like(crop, dtype=np.float32)
-    masked[vv[keep], uu[keep]] = crop[vv[keep], uu[keep]]
+    masked = np.where(keep, crop, f32(0.0)).astype(np.float32, copy=False)
     crop_intr = Intrinsics(
         fx=intrinsics.fx,
         fy=intrinsics.fy,
@@ -162,9 +164,9 @@ def segment_frame(
     return Crop(
         depth_m=masked,
         intrinsics=crop_intr,
-        n_valid=int(keep.sum()),
-        rows=vv[keep],
-        cols=uu[keep],
-        points_m=d[keep],
+        n_valid=int(rows.size),
+        rows=rows,
+        cols=cols,
+        points_m=np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1),
         origin_m=p_gripper.astype(np.float64),
     )
