@@ -12,6 +12,9 @@ from service.pipeline.capture import Intrinsics
 MAX_RADIUS_M = 1.0
 MAX_BOTTOM_M = 2.5
 MAX_TOP_M = 0.5
+# Below this share of the crop in depth range, the in-range pixels are gathered before the
+# region test; above it the test runs on the whole crop. Both compute the same numbers.
+GATHER_BELOW = 0.5
 
 
 @dataclass(frozen=True)
@@ -128,31 +131,43 @@ def segment_frame(
         return None
     u0, v0, u1, v1, z_near, z_far = box
     crop = depth_m[v0:v1, u0:u1]
-    # One pass over the crop's pixels, relative to the gripper, in float32 (metre-scale
-    # offsets lose nothing that matters): a pixel's point is z * (R @ ray) + t, and the ray's
-    # rotated components are sums of a per-column and a per-row term, so no pixel is gathered
-    # before the region test.
+    # Relative to the gripper, in float32 (metre-scale offsets lose nothing that matters): a
+    # pixel's point is z * (R @ ray) + t, and the ray's rotated components are sums of a
+    # per-column and a per-row term. Every point of the region has a camera depth inside its
+    # corners' range, so the wall and the floor behind or before it fail the first test.
     f32 = np.float32
     ray_x = (np.arange(u0, u1, dtype=f32) - f32(intrinsics.cx)) / f32(intrinsics.fx)
     ray_y = (np.arange(v0, v1, dtype=f32) - f32(intrinsics.cy)) / f32(intrinsics.fy)
     R = T_world_camera[:3, :3].astype(f32)
     t = (T_world_camera[:3, 3] - p_gripper).astype(f32)
-    dx, dy, dz = (
-        crop * (R[i, 0] * ray_x[None, :] + (R[i, 1] * ray_y[:, None] + R[i, 2])) + t[i]
-        for i in range(3)
-    )
+    in_range = (crop >= z_near) & (crop <= z_far)
+    if np.count_nonzero(in_range) < GATHER_BELOW * in_range.size:
+        # Few pixels in depth range (a level camera, the room behind): gather them first.
+        vv, uu = np.nonzero(in_range)
+        z = crop[vv, uu]
+        col_x, row_y = ray_x[uu], ray_y[vv]
+    else:
+        # Most of the crop in range (a camera looking down at the floor): one pass over it.
+        z, col_x, row_y = crop, ray_x[None, :], ray_y[:, None]
+    dx, dy, dz = (z * (R[i, 0] * col_x + (R[i, 1] * row_y + R[i, 2])) + t[i] for i in range(3))
     radial2 = dx * dx + dy * dy
-    # Every point of the region has a camera depth inside its corners' range, so the wall
-    # and the floor behind or before it are dropped by the first test.
-    keep = (crop >= z_near) & (crop <= z_far)
-    keep &= radial2 <= f32(region.radius_m**2)
-    keep &= dz <= f32(region.top_m)
-    keep &= dz >= f32(-region.bottom_m)
-    keep &= (radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2)
-    rows, cols = np.nonzero(keep)
+    keep = (
+        (radial2 <= f32(region.radius_m**2))
+        & (dz <= f32(region.top_m))
+        & (dz >= f32(-region.bottom_m))
+        & ((radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2))
+    )
+    if z is crop:
+        keep &= in_range
+        rows, cols = np.nonzero(keep)
+        points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
+    else:
+        rows, cols = vv[keep], uu[keep]
+        points = np.stack([dx[keep], dy[keep], dz[keep]], axis=1)
     if rows.size == 0:
         return None
-    masked = np.where(keep, crop, f32(0.0)).astype(np.float32, copy=False)
+    masked = np.zeros_like(crop, dtype=np.float32)
+    masked[rows, cols] = crop[rows, cols]
     crop_intr = Intrinsics(
         fx=intrinsics.fx,
         fy=intrinsics.fy,
@@ -167,6 +182,6 @@ def segment_frame(
         n_valid=int(rows.size),
         rows=rows,
         cols=cols,
-        points_m=np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1),
+        points_m=points,
         origin_m=p_gripper.astype(np.float64),
     )

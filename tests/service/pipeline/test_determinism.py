@@ -23,3 +23,23 @@ def test_fusion_features_and_probabilities_are_bit_identical_across_runs_and_thr
     assert all(np.array_equal(features[0], f) for f in features[1:])
     answers = [classify_cloud(clouds[0], b.encoder, b.classifier, prep) for b in (one, two)]
     assert answers[0] == answers[1]
+
+
+def test_segmentation_gathers_or_passes_over_the_crop_with_the_same_bits(monkeypatch):
+    from service.pipeline import segment
+
+    capture = read_wire(SAMPLE_CAPTURE)
+    region = segment.Region()
+    frames = list(zip(capture.depth_m, capture.T_world_camera, capture.T_world_gripper,
+                      strict=True))[::6]  # fmt: skip
+
+    def crops(share: float) -> list:
+        monkeypatch.setattr(segment, "GATHER_BELOW", share)
+        return [segment.segment_frame(d, capture.intrinsics, c, g, region) for d, c, g in frames]
+
+    gathered, one_pass = crops(1.01), crops(0.0)
+    assert all(c is not None for c in gathered)
+    for a, b in zip(gathered, one_pass, strict=True):
+        for name in ("depth_m", "rows", "cols", "points_m"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert a.n_valid == b.n_valid and a.intrinsics == b.intrinsics
