@@ -57,6 +57,10 @@ C_GRID = (0.001, 0.003, 0.01, 0.03)
 CALIBRATIONS = ("none", "sigmoid", "temperature")
 TEMPERATURE_BOUNDS = (0.05, 20.0)
 WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
+# Where the wide set lies and where its features are cached (per shard and encoder hash), for
+# every command that reads them.
+WIDE_ROOT = Path("data/wide_set")
+FEATURE_CACHE = Path("data/cache/wide_features")
 
 Split = tuple[np.ndarray, np.ndarray]
 
@@ -225,14 +229,19 @@ def wide_features(
     return np.concatenate([rows[path] for path, _, _ in loaded]), all_tags, prep
 
 
+def add_wide_arguments(ap: argparse.ArgumentParser) -> None:
+    """`--wide` and `--cache`, as every command over the wide set's cached features takes them."""
+    ap.add_argument("--wide", type=Path, default=WIDE_ROOT)
+    ap.add_argument("--cache", type=Path, default=FEATURE_CACHE)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--wide", type=Path, default=Path("data/wide_set"))
+    add_wide_arguments(ap)
     ap.add_argument("--encoder-bundle", type=Path, default=Path("bundles/paper"))
     ap.add_argument("--out", type=Path, default=Path("bundles/default"))
-    ap.add_argument("--cache", type=Path, default=Path("data/cache/wide_features"))
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     started = time.perf_counter()

@@ -19,7 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from model_export.bundles.wide import Candidate, columns, make_model, wide_features
+from model_export.bundles.wide import (
+    Candidate,
+    add_wide_arguments,
+    columns,
+    make_model,
+    wide_features,
+)
 from model_export.datasets.wide_set import family_groups
 from service.bundle import load_bundle
 
@@ -71,8 +77,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         os.environ.setdefault(var, "1")
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--bundle", type=Path, default=Path("bundles/default"))
-    ap.add_argument("--wide", type=Path, default=Path("data/wide_set"))
-    ap.add_argument("--cache", type=Path, default=Path("data/cache/wide_features"))
+    add_wide_arguments(ap)
     ap.add_argument("--reports", type=Path, default=Path("reports"))
     ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
     a = ap.parse_args(argv)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from model_export.bundles.wide import columns, make_model, wide_features
+from model_export.bundles.wide import add_wide_arguments, columns, make_model, wide_features
 from model_export.datasets.wide_set import family_groups
 
 DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("size", "fpfh"))
@@ -51,8 +51,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--hold-out", required=True, help="the group the fine-tuning never saw")
     ap.add_argument("--history", type=Path, help="the fine-tuning's history.json")
     ap.add_argument("--base-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--wide", type=Path, default=Path("data/wide_set"))
-    ap.add_argument("--cache", type=Path, default=Path("data/cache/wide_features"))
+    add_wide_arguments(ap)
     ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
     ap.add_argument("--reports", type=Path, default=Path("reports"))
     a = ap.parse_args(argv)

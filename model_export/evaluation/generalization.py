@@ -36,6 +36,8 @@ from model_export.bundles.features import encoder_features
 from model_export.bundles.scoring import expected_calibration_error
 from model_export.bundles.svm import fit_svm
 from model_export.bundles.wide import (
+    FEATURE_CACHE,
+    WIDE_ROOT,
     Candidate,
     columns,
     fit_recipe,
@@ -346,10 +348,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--reduced", action="store_true", help="the CI mode: a few garments a source")
     ap.add_argument("--bundle", type=Path, default=Path("bundles/default"))
     ap.add_argument("--paper-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--wide", type=Path, default=Path("data/wide_set"),
+    ap.add_argument("--wide", type=Path, default=WIDE_ROOT,
                     help="the wide training set (its first 2 shards with --reduced)")  # fmt: skip
     ap.add_argument("--cache", type=Path, default=Path("data/cache/generalization"))
-    ap.add_argument("--wide-cache", type=Path, default=Path("data/cache/wide_features"),
+    ap.add_argument("--wide-cache", type=Path, default=FEATURE_CACHE,
                     help="wide-set features, shared with model_export.bundles.wide")  # fmt: skip
     ap.add_argument("--reports", type=Path, default=Path("reports"))
     ap.add_argument("--foreign", type=Path, help="folder of the foreign meshes (default shared/)")

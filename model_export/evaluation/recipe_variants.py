@@ -22,6 +22,7 @@ import numpy as np
 
 from model_export.bundles.wide import (
     Candidate,
+    add_wide_arguments,
     columns,
     held_out_accuracy,
     make_model,
@@ -51,9 +52,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--wide", type=Path, default=Path("data/wide_set"))
+    add_wide_arguments(ap)
     ap.add_argument("--encoder-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--cache", type=Path, default=Path("data/cache/wide_features"))
     ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
     ap.add_argument("--out", type=Path, default=Path("reports/recipe_variants.json"))
     a = ap.parse_args(argv)

@@ -141,7 +141,8 @@ def segment_frame(
     R = T_world_camera[:3, :3].astype(f32)
     t = (T_world_camera[:3, 3] - p_gripper).astype(f32)
     in_range = (crop >= z_near) & (crop <= z_far)
-    if np.count_nonzero(in_range) < GATHER_BELOW * in_range.size:
+    gathered = np.count_nonzero(in_range) < GATHER_BELOW * in_range.size
+    if gathered:
         # Few pixels in depth range (a level camera, the room behind): gather them first.
         vv, uu = np.nonzero(in_range)
         z = crop[vv, uu]
@@ -157,13 +158,13 @@ def segment_frame(
         & (dz >= f32(-region.bottom_m))
         & ((radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2))
     )
-    if z is crop:
+    if gathered:
+        rows, cols = vv[keep], uu[keep]
+        points = np.stack([dx[keep], dy[keep], dz[keep]], axis=1)
+    else:
         keep &= in_range
         rows, cols = np.nonzero(keep)
         points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
-    else:
-        rows, cols = vv[keep], uu[keep]
-        points = np.stack([dx[keep], dy[keep], dz[keep]], axis=1)
     if rows.size == 0:
         return None
     masked = np.zeros_like(crop, dtype=np.float32)
