@@ -109,6 +109,24 @@ class MethodNotAllowed(ClientError):
     code = "method_not_allowed"
 
 
+class SessionNotFound(ClientError):
+    """No open session has this id (never opened, closed, or expired after its idle timeout)."""
+
+    code = "session_not_found"
+
+
+class SessionFull(ClientError):
+    """The frames would take a session past its memory cap; the frames it holds stay."""
+
+    code = "session_full"
+
+
+class SessionBusy(ClientError):
+    """Another request is adding frames to this session; send a session's frames in turn."""
+
+    code = "session_busy"
+
+
 class ServerError(ServiceError):
     """The service cannot answer now; nothing is wrong with the request."""
 
@@ -129,6 +147,12 @@ class Overloaded(ServerError):
     """Every worker slot is busy; retry in a moment."""
 
     code = "overloaded"
+
+
+class TooManySessions(ServerError):
+    """Every session slot is taken; close a session or retry after the idle timeout."""
+
+    code = "too_many_sessions"
 
 
 class InternalError(ServerError):

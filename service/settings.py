@@ -25,5 +25,10 @@ class Settings(BaseSettings):
     # before 503 overloaded: a burst of a few robots is absorbed, a flood is refused at once.
     max_queued_requests: int = 8
     queue_wait_s: float = 2.0
+    # Sessions (POST /v1/sessions): at most this many open at once, each closed after this
+    # many idle seconds, each holding at most this many bytes of segmented frames.
+    max_sessions: int = 4
+    session_idle_s: float = 60.0
+    session_max_bytes: int = 64 * 1024 * 1024
     onnx_threads: int = 2
     log_level: str = "info"

@@ -102,3 +102,21 @@ def test_the_offline_path_gives_the_served_answer_bit_for_bit(server):
     assert served["n_points_fused"] == offline.n_points
     assert served["label"] == offline.label
     assert served["probabilities"] == offline.probabilities
+
+
+@pytest.mark.slow
+def test_a_session_driven_over_http_settles_and_its_full_turn_is_the_one_shot_answer(server):
+    """A session through uvicorn: frames 5 at a time until every frame is in; the last answer
+    is the one-shot answer, and `settled` follows the default bundle's stopping rule."""
+    from service.pipeline.session import StoppingRule
+
+    rule = StoppingRule.from_manifest(json.loads((DEFAULT_BUNDLE / "bundle.json").read_text()))
+    with GarmentClient(server) as client:
+        steps = client.stream_path(SAMPLE_CAPTURE, batch=5, until_settled=False)
+        for s in steps:
+            if s["label"] is not None:
+                top = max(s["probabilities"].values())
+                assert s["settled"] == rule.settled(s["turn_deg"], top)
+        assert steps[-1]["probabilities"] == _post_sample(server).json()["probabilities"]
+        gone = httpx.get(f"{server}/v1/sessions/{steps[-1]['session_id']}", timeout=5)
+        assert gone.status_code == 404

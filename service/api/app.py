@@ -9,7 +9,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from service.api import routes
+from service.api import routes, sessions
 from service.api.dependencies import ModelState
 from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
@@ -64,10 +64,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )  # fmt: skip
     app.state.model = state
     app.state.metrics = metrics
+    app.state.sessions = sessions.SessionStore(
+        settings.max_sessions, settings.session_idle_s, settings.session_max_bytes
+    )
     app.add_middleware(
         BodyLimitMiddleware,
         max_body_bytes=settings.max_body_bytes,
-        multipart_paths=("/v1/classify", "/v1/classify/points"),
+        multipart_paths=("/v1/classify", "/v1/classify/points", r"/v1/sessions/[^/]+/frames"),
         body_timeout_s=settings.body_timeout_s,
     )
     # Outermost: refusals carry an id and are counted too.
@@ -75,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(routes.health_routes)
     app.include_router(routes.classify_routes)
+    app.include_router(sessions.session_routes)
     app.include_router(routes.inference_routes)
     install_openapi(app)
     return app

@@ -8,14 +8,14 @@ import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from PIL import Image
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 from scipy.spatial.transform import Rotation
 
-from service.api.schemas import DEPTH_UNITS, ClassifyMeta, PoseIn
+from service.api.schemas import DEPTH_UNITS, ClassifyMeta, PoseIn, SessionFrames
 from service.errors import InvalidCapture, InvalidMeta, InvalidPointCloud, UnsupportedMedia
 from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
 from service.pipeline.segment import Region
@@ -26,6 +26,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MAX_DECODED_BYTES = 1 << 30
 MAX_PNG_SIDE = 4096
 MAX_META_BYTES = 4 * 1024 * 1024
+M = TypeVar("M", bound=BaseModel)
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
@@ -157,12 +158,22 @@ def validation_message(errors: list[Any]) -> str:
 
 def parse_meta(meta_json: str | bytes) -> ClassifyMeta:
     """The `meta` part as a validated ClassifyMeta; InvalidMeta says what is wrong."""
+    return parse_json_part(meta_json, ClassifyMeta)
+
+
+def parse_frames_meta(meta_json: str | bytes) -> SessionFrames:
+    """The `meta` part of a session's frames as a validated SessionFrames."""
+    return parse_json_part(meta_json, SessionFrames)
+
+
+def parse_json_part(meta_json: str | bytes, schema: type[M]) -> M:
+    """A JSON part as a validated `schema`; InvalidMeta says what is wrong."""
     if len(meta_json) > MAX_META_BYTES:
         raise InvalidMeta(f"meta is over {MAX_META_BYTES} bytes.")
     try:
-        return ClassifyMeta.model_validate(json.loads(meta_json))
+        return schema.model_validate(json.loads(meta_json))
     except RecursionError as exc:
-        raise InvalidMeta("meta is nested too deeply to be a ClassifyMeta object.") from exc
+        raise InvalidMeta(f"meta is nested too deeply to be a {schema.__name__} object.") from exc
     except UnicodeDecodeError as exc:
         raise InvalidMeta(f"meta is not UTF-8 text: {exc.reason} at byte {exc.start}.") from exc
     except json.JSONDecodeError as exc:

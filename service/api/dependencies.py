@@ -5,10 +5,11 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Depends, Request
+from fastapi import Depends, File, Form, Request, UploadFile
 
+from service.api.decode import MAX_META_BYTES, DepthPart
 from service.bundle import Bundle
 from service.errors import NotReady, Overloaded
 
@@ -69,3 +70,24 @@ def worker_slot(state: Annotated[ModelState, Depends(model_state)]) -> Iterator[
 
 ReadyBundle = Annotated[Bundle, Depends(ready_bundle)]
 WorkerSlot = Annotated[None, Depends(worker_slot)]
+
+
+def _json_part(schema: str) -> Any:
+    return Form(description=f"JSON object (a field or a file part); schema {schema}.")
+
+
+# The multipart parts of the routes that take depth frames: a JSON `meta` and the `depth`.
+ClassifyMetaPart = Annotated[str | UploadFile, _json_part("ClassifyMeta")]
+SessionFramesPart = Annotated[str | UploadFile, _json_part("SessionFrames")]
+DepthParts = Annotated[
+    list[UploadFile], File(description="One .npy/.npz [N,H,W] stack, or N 16-bit PNG frames.")
+]
+
+
+def read_parts(
+    meta: str | UploadFile, depth: list[UploadFile]
+) -> tuple[str | bytes, list[DepthPart]]:
+    """The meta text (at most one byte past its cap, for the decoder to refuse) and the
+    depth parts' bytes."""
+    raw = meta if isinstance(meta, str) else meta.file.read(MAX_META_BYTES + 1)
+    return raw, [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]

@@ -28,6 +28,10 @@ from service.errors import (
     RouteNotFound,
     ServerError,
     ServiceError,
+    SessionBusy,
+    SessionFull,
+    SessionNotFound,
+    TooManySessions,
     UnsupportedMedia,
 )
 
@@ -44,11 +48,15 @@ STATUS: dict[type[ServiceError], int] = {
     RouteNotFound: 404,
     ModelNotFound: 404,
     MethodNotAllowed: 405,
+    SessionNotFound: 404,
+    SessionFull: 413,
+    SessionBusy: 409,
     ServerError: 500,
     BundleError: 500,
     InternalError: 500,
     NotReady: 503,
     Overloaded: 503,
+    TooManySessions: 503,
 }
 
 RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -76,7 +84,7 @@ def status_of(error: type[ServiceError]) -> int:
 
 
 # Seconds a client should wait before it retries a 503.
-RETRY_AFTER_S: dict[type[ServiceError], int] = {Overloaded: 1, NotReady: 5}
+RETRY_AFTER_S: dict[type[ServiceError], int] = {Overloaded: 1, NotReady: 5, TooManySessions: 5}
 
 
 def error_response(exc: ServiceError, headers: dict[str, str] | None = None) -> JSONResponse:

@@ -47,6 +47,10 @@ class Metrics:
             "garment_abstentions_total", "Answers below the request's confidence_threshold.",
             registry=self.registry,
         )  # fmt: skip
+        self.sessions_open = Gauge(
+            "garment_sessions_open", "Sessions open now (POST /v1/sessions).",
+            registry=self.registry,
+        )  # fmt: skip
         self.model = Info("garment_model", "The bundle being served.", registry=self.registry)
 
     def observe_request(self, route: str, method: str, status: int, seconds: float) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 import time
 import uuid
 
@@ -42,7 +43,8 @@ async def _drain(receive: Receive, limit: int) -> None:
 
 class BodyLimitMiddleware:
     """413 when Content-Length (or the streamed body) passes `max_body_bytes`; 415 when a
-    POST to a multipart route is not multipart/form-data."""
+    POST to a multipart route (a path that fully matches one of `multipart_paths`, regular
+    expressions) is not multipart/form-data."""
 
     def __init__(
         self,
@@ -53,7 +55,7 @@ class BodyLimitMiddleware:
     ) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
-        self.multipart_paths = multipart_paths
+        self.multipart_paths = tuple(re.compile(p) for p in multipart_paths)
         self.body_timeout_s = body_timeout_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -73,7 +75,7 @@ class BodyLimitMiddleware:
                 message = f"the body of {int(length)} bytes is over the limit of {limit} bytes."
                 await _refuse(scope, receive, send, BodyTooLarge(message))
                 return
-        if scope["path"] in self.multipart_paths:
+        if any(p.fullmatch(scope["path"]) for p in self.multipart_paths):
             ctype = headers.get("content-type", "")
             if not ctype.lower().startswith("multipart/form-data"):
                 message = (

@@ -6,13 +6,12 @@ import time
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, File, Form, Query, Request, Response, UploadFile
+from fastapi import APIRouter, File, Query, Request, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
 from service.api import inference_protocol as oip
 from service.api.decode import (
-    MAX_META_BYTES,
     DepthPart,
     capture_from_wire,
     decode_points,
@@ -20,7 +19,13 @@ from service.api.decode import (
     region_from_meta,
     validation_message,
 )
-from service.api.dependencies import ReadyBundle, WorkerSlot
+from service.api.dependencies import (
+    ClassifyMetaPart,
+    DepthParts,
+    ReadyBundle,
+    WorkerSlot,
+    read_parts,
+)
 from service.api.errors import MODEL_NOT_FOUND, RESPONSES
 from service.api.metrics import Metrics
 from service.api.schemas import ClassifyResponse, HealthResponse, InferParameters
@@ -73,21 +78,14 @@ def classify(
     request: Request,
     bundle: ReadyBundle,
     _slot: WorkerSlot,
-    meta: Annotated[
-        str | UploadFile,
-        Form(description="JSON object (a field or a file part); schema ClassifyMeta."),
-    ],
-    depth: Annotated[
-        list[UploadFile],
-        File(description="One .npy/.npz [N,H,W] stack, or N 16-bit PNG frames."),
-    ],
+    meta: ClassifyMetaPart,
+    depth: DepthParts,
 ) -> ClassifyResponse:
     """Classify the garment in one wrist turn of depth frames."""
     t0 = time.perf_counter()
     timings = Timings()
-    raw = meta if isinstance(meta, str) else meta.file.read(MAX_META_BYTES + 1)
+    raw, parts = read_parts(meta, depth)
     parsed = parse_meta(raw)
-    parts = [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]
     capture = capture_from_wire(parsed, parts)
     region = region_from_meta(parsed, bundle.preprocessing.region)
     timings.stage("decode", t0)

@@ -168,3 +168,69 @@ class ErrorResponse(BaseModel):
 class HealthResponse(BaseModel):
     status: str
     detail: str | None = None
+
+
+class SessionOpen(BaseModel):
+    """The body of POST /v1/sessions: what stays the same for every frame of the turn."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    intrinsics: IntrinsicsIn
+    depth_unit: Literal["mm", "m", "16UC1", "32FC1"] = Field(
+        description="'mm' or '16UC1': uint16 millimetres; 'm' or '32FC1': float32 metres."
+    )
+    T_world_camera: Pose | None = Field(
+        default=None,
+        description="A fixed camera's pose. Leave it out when the camera moves, and send "
+        "T_world_camera with every batch of frames instead.",
+    )
+    region: RegionIn | None = None
+    floor_z_m: float | None = Field(default=None, ge=-100.0, le=100.0,
+                                    description="As in ClassifyMeta.")  # fmt: skip
+    confidence_threshold: float | None = Field(default=None, ge=0.0, le=1.0,
+                                               description="As in ClassifyMeta.")  # fmt: skip
+
+
+class SessionFrames(BaseModel):
+    """The `meta` part of POST /v1/sessions/{session_id}/frames: the batch's poses."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    T_world_gripper: list[Pose] = Field(
+        min_length=1, description="One pose per frame of the batch, in the order of the frames."
+    )
+    T_world_camera: list[Pose] | None = Field(
+        default=None,
+        description="One pose per frame, when the session was opened without a fixed camera.",
+    )
+
+
+class SessionInfo(BaseModel):
+    session_id: str
+    n_views: int = Field(description="Frames received so far.")
+    turn_deg: float = Field(description="Degrees of the wrist's circle the views cover.")
+    held_bytes: int = Field(description="Memory the session's segmented frames take.")
+    max_bytes: int = Field(description="The session's memory cap (413 session_full past it).")
+    idle_timeout_s: float = Field(description="The session closes after this long unused.")
+
+
+class SessionAnswer(BaseModel):
+    session_id: str
+    label: str | None = Field(
+        description="The most probable class so far; null while the views hold too few points."
+    )
+    abstained: bool = False
+    probabilities: dict[str, float] | None = Field(
+        description="Probability per class so far, summing to 1 (null with label)."
+    )
+    settled: bool = Field(
+        description="True once the bundle's stopping rule says more views are unlikely to "
+        "change the label: the robot may stop turning (GET /v1/model: stopping_rule)."
+    )
+    n_views: int = Field(description="Frames received so far, this batch's included.")
+    turn_deg: float = Field(description="Degrees of the wrist's circle the views cover.")
+    n_points_fused: int = Field(description="Surface points of the cloud fused so far.")
+    note: str | None = Field(default=None, description="Why there is no label yet.")
+    bundle_id: str
+    request_id: str
+    timings_ms: dict[str, float]

@@ -18,7 +18,7 @@ from service.pipeline.descriptors import describe
 from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
 from service.pipeline.neighbours import knn_indices
 from service.pipeline.sampling import sample_cloud
-from service.pipeline.segment import Region, segment_frame
+from service.pipeline.segment import Crop, Region, segment_frame
 from service.pipeline.support import SupportSettings, cut_support, find_support_planes
 
 if TYPE_CHECKING:
@@ -88,7 +88,17 @@ def fuse_capture(
     (M, 3) float32, metres, gravity-aligned gripper frame (origin at the gripper, z up).
     """
     timings = timings or Timings()
-    region = region or preprocessing.region
+    crops = segment_capture(capture, region or preprocessing.region, timings)
+    return fuse_segmented(
+        crops, capture.T_world_camera, capture.T_world_gripper, preprocessing, timings, floor_z_m
+    )
+
+
+def segment_capture(
+    capture: Capture, region: Region, timings: Timings | None = None
+) -> list[Crop | None]:
+    """Each frame's crop of the region below the gripper (None where nothing is in it); every
+    frame on its own, so a session can segment frames as they arrive."""
     t = time.perf_counter()
     crops = [
         segment_frame(d, capture.intrinsics, Tc, Tg, region)
@@ -96,7 +106,23 @@ def fuse_capture(
             capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True
         )
     ]
-    t = timings.stage("segment", t)
+    if timings is not None:
+        timings.stage("segment", t)
+    return crops
+
+
+def fuse_segmented(
+    crops: list[Crop | None],
+    T_world_camera: np.ndarray,
+    T_world_gripper: np.ndarray,
+    preprocessing: Preprocessing,
+    timings: Timings | None = None,
+    floor_z_m: float | None = None,
+) -> np.ndarray:
+    """Support planes found over all the crops and cut away, then the crops fused: the second
+    half of `fuse_capture`, shared with the session route (`pipeline.session`)."""
+    timings = timings or Timings()
+    t = time.perf_counter()
     planes = find_support_planes(crops, floor_z_m, preprocessing.support)
     crops = [cut_support(c, planes, preprocessing.support.margin_m) for c in crops]
     if all(c is None for c in crops):
@@ -105,7 +131,7 @@ def fuse_capture(
             "on the floor, a table or a wall); check the poses, the depth unit and the region."
         )
     t = timings.stage("support", t)
-    T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
+    T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
     points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
     timings.stage("fuse", t)
     if points.shape[0] < preprocessing.min_fused_points:

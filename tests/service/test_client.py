@@ -79,3 +79,20 @@ def test_bars_are_proportional_and_sorted():
     lines = bar_chart({"a": 0.2, "b": 0.6}).splitlines()
     assert lines[0].split()[0] == "b" and lines[1].split()[0] == "a"
     assert lines[0].count("█") == 3 * lines[1].count("█")
+
+
+def test_streaming_every_frame_through_a_session_ends_with_the_one_shot_answer(http):
+    client = GarmentClient("http://testserver", http=http)
+    whole = client.classify_path(SAMPLE_CAPTURE)
+    steps = client.stream_path(SAMPLE_CAPTURE, batch=7, until_settled=False)
+    n = len(json.loads((SAMPLE_CAPTURE / "meta.json").read_text())["T_world_gripper"])
+    assert [s["n_views"] for s in steps] == list(range(7, n, 7)) + [n]
+    assert steps[-1]["probabilities"] == whole["probabilities"]
+    assert all(s["turn_deg"] <= t["turn_deg"] for s, t in zip(steps, steps[1:], strict=False))
+    assert len(http.app.state.sessions) == 0  # closed at the end
+
+
+def test_the_command_streams_a_capture_and_says_how_many_views_it_took(http, capsys):
+    assert main(["--stream", "10", "--json", str(SAMPLE_CAPTURE)], http=http) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["label"] and answer["n_views"] >= 10 and "settled" in answer
