@@ -30,5 +30,7 @@ class Settings(BaseSettings):
     max_sessions: int = 4
     session_idle_s: float = 60.0
     session_max_bytes: int = 64 * 1024 * 1024
+    # Pose refinement (pipeline.refine) when a request does not say (reports/capture_faults.md).
+    refine_poses: bool = False
     onnx_threads: int = 2
     log_level: str = "info"

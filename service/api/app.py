@@ -64,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )  # fmt: skip
     app.state.model = state
     app.state.metrics = metrics
+    app.state.refine_poses = settings.refine_poses
     app.state.sessions = sessions.SessionStore(
         settings.max_sessions, settings.session_idle_s, settings.session_max_bytes
     )

@@ -12,6 +12,7 @@ from fastapi import Depends, File, Form, Request, UploadFile
 from service.api.decode import MAX_META_BYTES, DepthPart
 from service.bundle import Bundle
 from service.errors import NotReady, Overloaded
+from service.pipeline.refine import RefineReport, RefineSettings
 
 
 @dataclass
@@ -91,3 +92,10 @@ def read_parts(
     depth parts' bytes."""
     raw = meta if isinstance(meta, str) else meta.file.read(MAX_META_BYTES + 1)
     return raw, [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]
+
+
+def refinement(request: Request, asked: bool | None) -> tuple[RefineSettings | None, RefineReport]:
+    """Pose refinement's settings when the request asks for it (or, silent, when the service's
+    default is on), else None; and the report it fills."""
+    on = bool(request.app.state.refine_poses) if asked is None else asked
+    return (RefineSettings() if on else None), RefineReport()

@@ -25,6 +25,7 @@ from service.api.dependencies import (
     ReadyBundle,
     WorkerSlot,
     read_parts,
+    refinement,
 )
 from service.api.errors import MODEL_NOT_FOUND, RESPONSES
 from service.api.metrics import Metrics
@@ -89,8 +90,13 @@ def classify(
     capture = capture_from_wire(parsed, parts)
     region = region_from_meta(parsed, bundle.preprocessing.region)
     timings.stage("decode", t0)
-    points = fuse_capture(capture, bundle.preprocessing, region, timings, parsed.floor_z_m)
-    return _answer(request, bundle, points, timings, t0, parsed.confidence_threshold)
+    refine, report = refinement(request, parsed.refine_poses)
+    points = fuse_capture(capture, bundle.preprocessing, region, timings, parsed.floor_z_m,
+                          refine, report)  # fmt: skip
+    answer = _answer(request, bundle, points, timings, t0, parsed.confidence_threshold)
+    if refine is not None:
+        answer.pose_refinement = report.to_dict()
+    return answer
 
 
 @classify_routes.post("/v1/classify/points", response_model=ClassifyResponse, responses=RESPONSES)
@@ -196,10 +202,14 @@ def _infer(request: Request, bundle: Bundle, body: bytes, header_length: str | N
         raise InvalidRequest("parameters: " + validation_message(list(exc.errors()))) from exc
     capture = oip.capture_of(tensors)
     timings.stage("decode", t0)
-    points = fuse_capture(capture, bundle.preprocessing, None, timings, params.floor_z_m)
+    refine, report = refinement(request, params.refine_poses)
+    points = fuse_capture(capture, bundle.preprocessing, None, timings, params.floor_z_m,
+                          refine, report)  # fmt: skip
     answer = _answer(request, bundle, points, timings, t0, params.confidence_threshold)
     extra = {"abstained": answer.abstained, "n_points_fused": answer.n_points_fused,
              "request_id": answer.request_id, "classes": list(bundle.classes)}  # fmt: skip
+    if refine is not None:
+        extra["pose_refinement_applied"] = report.applied
     probabilities = [answer.probabilities[c] for c in bundle.classes]
     content, n = oip.response(head, bundle, probabilities, answer.label, extra)
     if n is None:

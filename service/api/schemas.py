@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -129,6 +129,12 @@ class ClassifyMeta(BaseModel):
         description="Abstain below this top probability: the answer keeps its label and "
         "probabilities and says abstained=true. Off when absent. README: accuracy-coverage curve.",
     )
+    refine_poses: bool | None = Field(
+        default=None,
+        description="Fit one correction of the camera pose that brings the views into "
+        "agreement (a hand-eye calibration error) before fusion; the answer's pose_refinement "
+        "says whether it was applied. Absent: the service's default (GARMENT_REFINE_POSES).",
+    )
 
 
 class InferParameters(BaseModel):
@@ -138,6 +144,7 @@ class InferParameters(BaseModel):
 
     confidence_threshold: float | None = Field(default=None, ge=0.0, le=1.0)
     floor_z_m: float | None = Field(default=None, ge=-100.0, le=100.0)
+    refine_poses: bool | None = None
 
 
 class ClassifyResponse(BaseModel):
@@ -154,6 +161,11 @@ class ClassifyResponse(BaseModel):
         "X-Request-ID response header and the service's log line carry it too."
     )
     n_points_fused: int = Field(description="Surface points extracted from the TSDF.")
+    pose_refinement: dict[str, Any] | None = Field(
+        default=None,
+        description="With refine_poses: applied (bool), reason, the correction's translation_m "
+        "and rotation_deg, the views' residual before and after (m), the views used.",
+    )
     timings_ms: dict[str, float] = Field(description="Milliseconds per pipeline stage.")
 
 
@@ -189,6 +201,7 @@ class SessionOpen(BaseModel):
                                     description="As in ClassifyMeta.")  # fmt: skip
     confidence_threshold: float | None = Field(default=None, ge=0.0, le=1.0,
                                                description="As in ClassifyMeta.")  # fmt: skip
+    refine_poses: bool | None = Field(default=None, description="As in ClassifyMeta.")
 
 
 class SessionFrames(BaseModel):
@@ -231,6 +244,7 @@ class SessionAnswer(BaseModel):
     turn_deg: float = Field(description="Degrees of the wrist's circle the views cover.")
     n_points_fused: int = Field(description="Surface points of the cloud fused so far.")
     note: str | None = Field(default=None, description="Why there is no label yet.")
+    pose_refinement: dict[str, Any] | None = Field(default=None, description="As in /v1/classify.")
     bundle_id: str
     request_id: str
     timings_ms: dict[str, float]

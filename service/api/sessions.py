@@ -34,6 +34,7 @@ from service.api.dependencies import (
     SessionFramesPart,
     WorkerSlot,
     read_parts,
+    refinement,
 )
 from service.api.errors import RESPONSES
 from service.api.metrics import Metrics
@@ -237,19 +238,24 @@ def _add(
             f"bytes, past its cap of {store.max_bytes}; it keeps the {partial.n_views} it holds."
         )
     partial.extend(capture, crops)
-    common = {"session_id": session.session_id, "n_views": partial.n_views,
+    common: dict[str, Any] = {"session_id": session.session_id, "n_views": partial.n_views,
               "turn_deg": partial.turn_deg, "bundle_id": bundle.bundle_id,
               "request_id": request.state.request_id}  # fmt: skip
+    refine, report = refinement(request, spec.refine_poses)
     try:
-        points = partial.fuse(timings)
+        points = partial.fuse(timings, refine, report)
     except (EmptyRegion, EmptyPointCloud) as exc:
         timings.ms["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
+        if refine is not None:
+            common["pose_refinement"] = report.to_dict()
         return SessionAnswer(label=None, probabilities=None, settled=False, n_points_fused=0,
                              note=exc.message, timings_ms=timings.ms, **common)  # fmt: skip
     prediction = classify_cloud(
         points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings
     )
     timings.ms["total"] = round((time.perf_counter() - t0) * 1000.0, 3)
+    if refine is not None:
+        common["pose_refinement"] = report.to_dict()
     top = max(prediction.probabilities.values())
     threshold = spec.confidence_threshold
     abstained = threshold is not None and top < threshold

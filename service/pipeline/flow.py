@@ -17,6 +17,7 @@ from service.pipeline.capture import Capture
 from service.pipeline.descriptors import describe
 from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
 from service.pipeline.neighbours import knn_indices
+from service.pipeline.refine import RefineReport, RefineSettings, refine_poses
 from service.pipeline.sampling import sample_cloud
 from service.pipeline.segment import Crop, Region, segment_frame
 from service.pipeline.support import SupportSettings, cut_support, find_support_planes
@@ -78,10 +79,15 @@ def fuse_capture(
     region: Region | None = None,
     timings: Timings | None = None,
     floor_z_m: float | None = None,
+    refine: RefineSettings | None = None,
+    refine_report: RefineReport | None = None,
 ) -> np.ndarray:
     """Segment every frame, cut away support planes (floor, table, wall) and fuse the crops.
 
     floor_z_m : the floor's world height when the client knows it (else it is searched for).
+    refine : register each view to the model so far before it is integrated
+        (`pipeline.refine`; None: the reported poses as they are); refine_report says what
+        it did.
 
     Returns
     -------
@@ -89,9 +95,8 @@ def fuse_capture(
     """
     timings = timings or Timings()
     crops = segment_capture(capture, region or preprocessing.region, timings)
-    return fuse_segmented(
-        crops, capture.T_world_camera, capture.T_world_gripper, preprocessing, timings, floor_z_m
-    )
+    return fuse_segmented(crops, capture.T_world_camera, capture.T_world_gripper, preprocessing,
+                          timings, floor_z_m, refine, refine_report)  # fmt: skip
 
 
 def segment_capture(
@@ -118,6 +123,8 @@ def fuse_segmented(
     preprocessing: Preprocessing,
     timings: Timings | None = None,
     floor_z_m: float | None = None,
+    refine: RefineSettings | None = None,
+    refine_report: RefineReport | None = None,
 ) -> np.ndarray:
     """Support planes found over all the crops and cut away, then the crops fused: the second
     half of `fuse_capture`, shared with the session route (`pipeline.session`)."""
@@ -132,6 +139,9 @@ def fuse_segmented(
         )
     t = timings.stage("support", t)
     T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
+    if refine is not None:
+        T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report)
+        t = timings.stage("refine", t)
     points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
     timings.stage("fuse", t)
     if points.shape[0] < preprocessing.min_fused_points:

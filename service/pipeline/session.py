@@ -25,6 +25,7 @@ import numpy as np
 from service.errors import InvalidCapture
 from service.pipeline.capture import MAX_FRAMES, Capture, Intrinsics
 from service.pipeline.flow import Preprocessing, Timings, fuse_segmented, segment_capture
+from service.pipeline.refine import RefineReport, RefineSettings
 from service.pipeline.segment import Crop, Region
 
 
@@ -111,10 +112,16 @@ class PartialCapture:
         self.T_world_gripper = np.concatenate([self.T_world_gripper, frames.T_world_gripper])
         self.nbytes += added_bytes(crops, frames.n_frames)
 
-    def fuse(self, timings: Timings | None = None) -> np.ndarray:
+    def fuse(
+        self,
+        timings: Timings | None = None,
+        refine: RefineSettings | None = None,
+        refine_report: RefineReport | None = None,
+    ) -> np.ndarray:
         """The cloud of every frame so far, exactly as `flow.fuse_capture` fuses them."""
         return fuse_segmented(self.crops, self.T_world_camera, self.T_world_gripper,
-                              self.preprocessing, timings, self.floor_z_m)  # fmt: skip
+                              self.preprocessing, timings, self.floor_z_m, refine,
+                              refine_report)  # fmt: skip
 
     @property
     def turn_deg(self) -> float:

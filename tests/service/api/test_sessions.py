@@ -142,3 +142,23 @@ def test_a_session_that_is_adding_frames_refuses_a_second_batch(tiny_bundle, tur
             r = _add(client, sid, turn, [0])
         assert r.status_code == 409 and r.json()["code"] == "session_busy"
         assert _add(client, sid, turn, [0]).status_code == 200
+
+
+def test_pose_refinement_is_asked_for_in_meta_and_reported_on_both_routes(tiny_bundle, turn):
+    with _app(tiny_bundle) as client:
+        meta = json.loads(_meta(turn))
+        plain = client.post("/v1/classify", data={"meta": json.dumps(meta)},
+                            files={"depth": ("d.npy", _npy(_mm(turn)))}).json()  # fmt: skip
+        assert plain["pose_refinement"] is None and "refine" not in plain["timings_ms"]
+        meta["refine_poses"] = True
+        asked = client.post("/v1/classify", data={"meta": json.dumps(meta)},
+                            files={"depth": ("d.npy", _npy(_mm(turn)))}).json()  # fmt: skip
+        report = asked["pose_refinement"]
+        assert set(report) >= {"applied", "reason", "translation_m", "rotation_deg", "views"}
+        assert "refine" in asked["timings_ms"]
+        if not report["applied"]:  # exact poses: the correction is refused, the answer stays
+            assert asked["probabilities"] == plain["probabilities"]
+        sid = _open(client, turn, refine_poses=True).json()["session_id"]
+        answer = _add(client, sid, turn, range(12)).json()
+        assert answer["pose_refinement"] == report
+        assert answer["probabilities"] == asked["probabilities"]

@@ -1,0 +1,80 @@
+"""Pose refinement: a hand-eye error of 2 cm and 4 degrees smears the sample's cloud; the fitted
+correction brings its shape back, is refused on exact poses (the cloud left bit for bit), and
+is the same bits on every run."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import open3d as o3d
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from model_export.sensor.upload import read_wire
+from service.pipeline.flow import Preprocessing, fuse_capture
+from service.pipeline.refine import RefineReport, RefineSettings
+from tests.conftest import SAMPLE_CAPTURE
+
+PREP = Preprocessing()
+
+
+def hand_eye_error(cm: float, deg: float, seed: int) -> np.ndarray:
+    """(4, 4) camera-frame error of |t| = cm and a rotation of deg about a random axis."""
+    rng = np.random.default_rng(seed)
+    axis, direction = rng.normal(size=3), rng.normal(size=3)
+    E = np.eye(4)
+    E[:3, :3] = Rotation.from_rotvec(np.radians(deg) * axis / np.linalg.norm(axis)).as_matrix()
+    E[:3, 3] = direction / np.linalg.norm(direction) * cm / 100.0
+    return E
+
+
+def shape_error_m(a: np.ndarray, b: np.ndarray) -> float:
+    """Chamfer distance after the best rigid alignment of a onto b (a whole-cloud offset is
+    not a smear)."""
+    pa = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(a.astype(np.float64)))
+    pb = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(b.astype(np.float64)))
+    fit = o3d.pipelines.registration.registration_icp(pa, pb, 0.05, np.eye(4))
+    moved = np.asarray(pa.transform(fit.transformation).points)
+    return 0.5 * float(cKDTree(b).query(moved)[0].mean() + cKDTree(moved).query(b)[0].mean())
+
+
+@pytest.fixture(scope="module")
+def sample():
+    capture = read_wire(SAMPLE_CAPTURE)
+    return capture, fuse_capture(capture, PREP)
+
+
+@pytest.mark.slow
+def test_a_hand_eye_error_is_corrected(sample):
+    capture, clean = sample
+    bad = replace(capture, T_world_camera=capture.T_world_camera @ hand_eye_error(2.0, 4.0, 0))
+    smeared = fuse_capture(bad, PREP)
+    report = RefineReport()
+    refined = fuse_capture(bad, PREP, refine=RefineSettings(), refine_report=report)
+    assert report.applied, report.reason
+    assert report.residual_after_m < report.residual_before_m
+    before, after = shape_error_m(smeared, clean), shape_error_m(refined, clean)
+    assert before > 0.01 and after < 0.5 * before, (before, after)
+    again = fuse_capture(bad, PREP, refine=RefineSettings())
+    assert np.array_equal(again, refined)
+
+
+def test_exact_poses_keep_their_cloud(sample):
+    capture, clean = sample
+    report = RefineReport()
+    kept = fuse_capture(capture, PREP, refine=RefineSettings(), refine_report=report)
+    assert not report.applied and "closer" in report.reason
+    assert np.array_equal(kept, clean)
+    assert report.to_dict()["views"] == capture.n_frames
+
+
+def test_too_few_views_are_left_as_they_are(sample):
+    capture, _ = sample
+    two = replace(capture, depth_m=capture.depth_m[:2], T_world_camera=capture.T_world_camera[:2],
+                  T_world_gripper=capture.T_world_gripper[:2])  # fmt: skip
+    report = RefineReport()
+    cloud = fuse_capture(two, PREP, refine=RefineSettings(), refine_report=report)
+    assert not report.applied and "at least 3" in report.reason
+    assert np.array_equal(cloud, fuse_capture(two, PREP))
