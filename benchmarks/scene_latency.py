@@ -29,8 +29,6 @@ import io
 import json
 import os
 import platform
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,12 +37,15 @@ import httpx
 import numpy as np
 import tritonclient.http as triton
 
-from model_export.garments.hanging import hang_garment, make_item
+if __package__ in (None, ""):  # run as a script: the repository's root is not on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.served import served, write_report  # noqa: E402
+from model_export.garments.hanging import hang_garment, make_item  # noqa: E402
 from model_export.sensor.render import render_capture
 from model_export.sensor.rig import SensorRig
 from model_export.sensor.scene import SceneLayout
 from service.bundle import load_bundle
-from service.client import GarmentClient
 from service.pipeline.capture import Capture
 from service.pipeline.flow import fuse_capture
 from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
@@ -105,12 +106,6 @@ def naive_points(capture: Capture, config: FusionConfig) -> np.ndarray:
 def _pct(values: list[float]) -> dict[str, float]:
     v = np.asarray(values)
     return {f"p{q}": round(float(np.percentile(v, q)), 1) for q in (50, 90, 99)}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def post_multipart(http: httpx.Client, url: str, meta: dict, depth: np.ndarray) -> tuple:
@@ -175,18 +170,9 @@ def main() -> None:
         print(
             f"{n} views: naive {np.median(naive):.0f} ms, ours {np.median(ours):.0f} ms", flush=True
         )
-    port = _free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = dict(os.environ, GARMENT_PORT=str(port), GARMENT_HOST="127.0.0.1",
-               GARMENT_BUNDLE_DIR=str(a.bundle), GARMENT_LOG_LEVEL="warning")  # fmt: skip
-    t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=REPO, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    try:
-        with GarmentClient(url) as garments:
-            if not garments.wait_until_ready(120, poll_s=0.05):
-                raise SystemExit("the service did not become ready in 120 s")
-        report["ready_after_s"] = round(time.perf_counter() - t0, 2)
+    with served(a.bundle) as (url, ready_s):
+        report["ready_after_s"] = round(ready_s, 2)
+        port = url.rsplit(":", 1)[1]
         triton_client = triton.InferenceServerClient(f"127.0.0.1:{port}", network_timeout=120.0)
         with httpx.Client(timeout=120) as http:
             for n, cap in captures.items():
@@ -220,12 +206,7 @@ def main() -> None:
                       f"{entry['multipart_client_ms']['p50']} ms, binary client p50 "
                       f"{entry['binary_client_ms']['p50']} ms", flush=True)  # fmt: skip
         triton_client.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=60)
-    (REPO / "reports").mkdir(exist_ok=True)
-    (REPO / "reports" / "scene_latency.json").write_text(json.dumps(report, indent=1) + "\n")
-    (REPO / "reports" / "scene_latency.md").write_text(markdown(report))
+    write_report("scene_latency", report, markdown(report))
 
 
 def markdown(r: dict) -> str:

@@ -29,7 +29,7 @@ class Settings(BaseSettings):
     # many idle seconds, each holding at most this many bytes of segmented frames.
     max_sessions: int = 4
     session_idle_s: float = 60.0
-    session_max_bytes: int = 64 * 1024 * 1024
+    session_max_bytes: int = 128 * 1024 * 1024
     # Pose refinement (pipeline.refine) when a request does not say (reports/capture_faults.md).
     refine_poses: bool = False
     onnx_threads: int = 2

@@ -39,10 +39,15 @@ class RenderedCapture:
 
 
 def render_labelled(
-    vertices_gripper_m: np.ndarray, faces: np.ndarray, rig: SensorRig, rng: np.random.Generator
+    vertices_gripper_m: np.ndarray,
+    faces: np.ndarray,
+    rig: SensorRig,
+    rng: np.random.Generator,
+    garment_motion: np.ndarray | None = None,
 ) -> RenderedCapture:
     """Render a wrist turn and keep which surface every pixel shows; see `render_capture`."""
-    return _render(vertices_gripper_m, faces, rig, rng, full_cast=False)
+    return _render(vertices_gripper_m, faces, rig, rng, full_cast=False,
+                   garment_motion=garment_motion)  # fmt: skip
 
 
 def _render(
@@ -51,8 +56,11 @@ def _render(
     rig: SensorRig,
     rng: np.random.Generator,
     full_cast: bool,
+    garment_motion: np.ndarray | None = None,
 ) -> RenderedCapture:
-    """full_cast casts every pixel into every scene every frame: the oracle of the fast path."""
+    """full_cast casts every pixel into every scene every frame: the oracle of the fast path.
+    garment_motion: (N, 4, 4) the held garment's pose in the gripper frame at each view (a
+    swing about the grasp point), which the capture's reported poses do not know."""
     intrinsics = rig.intrinsics
     T_world_gripper = gripper_poses(rig)
     T_world_camera = camera_poses(rig, rng)
@@ -69,7 +77,10 @@ def _render(
     depth_m = np.zeros(shape, dtype=np.float32)
     labels = np.zeros(shape, dtype=np.uint8)
     for i in range(rig.n_views):
-        z_m, labels[i], cos_incidence, lit = frames.cast(T_world_camera[i], T_world_gripper[i])
+        T_held = (
+            T_world_gripper[i] if garment_motion is None else T_world_gripper[i] @ garment_motion[i]
+        )
+        z_m, labels[i], cos_incidence, lit = frames.cast(T_world_camera[i], T_held)
         depth_m[i] = apply_noise(z_m, cos_incidence, lit, rig.noise, rng)
     T_c = T_world_camera[0] if rig.mount == "fixed" else T_world_camera
     capture = validate_capture(depth_m, intrinsics, T_c, T_world_gripper)
@@ -77,7 +88,11 @@ def _render(
 
 
 def render_capture(
-    vertices_gripper_m: np.ndarray, faces: np.ndarray, rig: SensorRig, rng: np.random.Generator
+    vertices_gripper_m: np.ndarray,
+    faces: np.ndarray,
+    rig: SensorRig,
+    rng: np.random.Generator,
+    garment_motion: np.ndarray | None = None,
 ) -> Capture:
     """Render the depth frames a consumer RGB-D camera records while the wrist turns once.
 
@@ -88,13 +103,15 @@ def render_capture(
     faces : (F, 3) int32 vertex indices.
     rig : camera, wrist, room and noise.
     rng : the only source of randomness (arm jitter and sensor noise).
+    garment_motion : (N, 4, 4) the garment's pose in the gripper frame at each view (a swing),
+        unknown to the capture's poses; None: rigidly held.
 
     Returns
     -------
     Capture with depth_m (n_views, height, width) float32 metres (0 = missing), T_world_camera and
     T_world_gripper (n_views, 4, 4) float64.
     """
-    return render_labelled(vertices_gripper_m, faces, rig, rng).capture
+    return render_labelled(vertices_gripper_m, faces, rig, rng, garment_motion).capture
 
 
 def frame_and_render(

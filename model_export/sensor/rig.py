@@ -57,6 +57,9 @@ class SensorRig:
     camera_azimuth_rad: float = 0.0
     grip_xy_m: tuple[float, float] = (0.0, 0.0)
     roll_rad: float = 0.0
+    # The wrist's angle at each view, instead of n_views equal steps from wrist_start_rad
+    # (uneven steps, a turn of less than a circle); its length must be n_views.
+    wrist_angles_rad: tuple[float, ...] | None = None
     scene: SceneLayout = field(default_factory=SceneLayout)
     noise: SensorNoise = field(default_factory=SensorNoise)
 
@@ -125,7 +128,10 @@ def sample_rig(
         n_views=n_views,
         width=width,
         height=height,
-        **intr,
+        fx=intr["fx"],
+        fy=intr["fy"],
+        cx=intr["cx"],
+        cy=intr["cy"],
         distance_m=float(distance),
         camera_height_m=float(gripper_height - aim_below + camera_above_aim),
         gripper_height_m=float(gripper_height),
@@ -152,8 +158,13 @@ def sample_rig(
 
 
 def gripper_poses(rig: SensorRig) -> np.ndarray:
-    """(N, 4, 4) float64 T_world_gripper: n_views equal wrist steps over one turn about world z."""
+    """(N, 4, 4) float64 T_world_gripper: n_views equal wrist steps over one turn about world z
+    (or the rig's own wrist_angles_rad)."""
     theta = rig.wrist_start_rad + 2.0 * np.pi * np.arange(rig.n_views) / rig.n_views
+    if rig.wrist_angles_rad is not None:
+        if len(rig.wrist_angles_rad) != rig.n_views:
+            raise ValueError("wrist_angles_rad must hold n_views angles.")
+        theta = np.asarray(rig.wrist_angles_rad, dtype=np.float64)
     T_stage_gripper = np.tile(np.eye(4), (rig.n_views, 1, 1))
     T_stage_gripper[:, :3, :3] = _rotation_z(theta)
     T_stage_gripper[:, 2, 3] = rig.gripper_height_m

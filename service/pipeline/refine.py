@@ -8,19 +8,27 @@ views 10° apart the difference is a centimetre or two. So the views are registe
 other, not one by one to a model: one correction F of the camera pose, the same for every
 view (T_world_camera_i -> T_world_camera_i @ F, a fixed camera's extrinsics or an arm camera's
 hand-eye transform), is fitted so that each view's points lie on the surfaces of the views
-next to it in the turn, point to plane, by damped Gauss-Newton over F's six parameters, with
-the correspondences' reach narrowing from `max_distance_m[0]` to `max_distance_m[-1]`:
+`pair_offsets` further on in the turn, point to plane, by damped Gauss-Newton over F's six
+parameters, with the correspondences' reach narrowing from `max_distance_m[0]` to
+`max_distance_m[-1]`; a match whose normals differ by more than `max_normal_angle_deg` (the
+garment's other layer) is no match:
 
 - the wrist angles are the robot's, exact to its encoders: no view is turned about the wrist
   axis on its own, only the common F moves every view, and what F cannot change (a shift along
   or a turn about the wrist axis of the whole cloud) changes no class either;
 - the correction is refused, and the reported poses kept, when it does not converge (the last
   step still moving more than `converged_m`), when it leaves the bounds (`max_translation_m`,
-  `max_rotation_deg`), or when it does not bring the views closer together (the residual at F
-  against the reported poses', on the same narrowest reach); the answer says which.
+  `max_rotation_deg`), or, when `min_gain` is set, when it does not bring the views closer
+  together by that share (the truncated residual at F against the reported poses', on the
+  narrowest reach); the answer says which;
+- then each view's own swing about the grasp point (the garment is not rigid in the gripper:
+  it swings a little between views) is fitted, two horizontal-axis angles a view, jointly,
+  the views' mean held at zero and the turn about the wrist axis left as reported; a view
+  that would swing past `max_swing_deg` keeps its pose.
 
-Normals are estimated once per view by open3d; the rest is numpy, seeded and exact, so the
-correction, and the cloud, are the same bits on every run.
+Each view is thinned by open3d's voxel grid; normals, matches and the fit are numpy and
+scipy, seeded and exact, so the correction, and the cloud, are the same bits on every run.
+Measured in `reports/capture_faults.md` (`model_export.evaluation.capture_faults`).
 """
 
 from __future__ import annotations
@@ -49,9 +57,17 @@ class RefineSettings:
     min_points: int = 30
     damping: float = 1e-3
     converged_m: float = 0.005
-    min_gain: float = 0.01
+    # Refuse a correction that brings the views closer by less than this share (None: no such
+    # check). On the product's own designs the check ties with none (reports/capture_faults.md:
+    # it loses a little under hand-eye errors, gains on a swinging garment); it is kept because
+    # it leaves a capture that needs no correction as it was.
+    min_gain: float | None = 0.002
     max_translation_m: float = 0.05
     max_rotation_deg: float = 8.0
+    # The second stage: each view's own swing about the grasp point, after F.
+    swing: bool = True
+    swing_distance_m: tuple[float, ...] = (0.03, 0.02, 0.015, 0.01)
+    max_swing_deg: float = 5.0
     seed: int = 0
 
 
@@ -66,6 +82,8 @@ class RefineReport:
     residual_before_m: float = 0.0
     residual_after_m: float = 0.0
     views: int = 0
+    swing_views: int = 0
+    swing_mean_deg: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -76,6 +94,8 @@ class RefineReport:
             "residual_before_m": round(self.residual_before_m, 5),
             "residual_after_m": round(self.residual_after_m, 5),
             "views": self.views,
+            "swing_views": self.swing_views,
+            "swing_mean_deg": round(self.swing_mean_deg, 3),
         }
 
 
@@ -120,14 +140,26 @@ def _pairs(views: list[_View], s: RefineSettings) -> list[tuple[int, int]]:
     return sorted({(a, (a + k) % m) for a in range(m) for k in s.pair_offsets if k % m})
 
 
-def _system(
-    views: list[_View], pairs: list[tuple[int, int]], T_G_camera: np.ndarray, F: np.ndarray,
-    distance_m: float, s_cos: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray, float, int]:  # fmt: skip
-    """Normal equations (6x6, 6) of the point-to-plane residuals within `distance_m` at F,
-    the truncated cost (the mean of min(r^2, distance^2) over every point, one without a
-    neighbour within reach counting distance^2), and the number of residuals."""
-    T = np.stack([T_G_camera[v.index] for v in views]) @ F
+@dataclass(frozen=True)
+class _Matches:
+    """Point-to-plane matches between paired views placed at poses T (one per view)."""
+
+    fa: np.ndarray  # (M,) flat index of each match's source point
+    fb: np.ndarray  # (M,) flat index of its nearest target point
+    owner: np.ndarray  # (P,) the view of every flat point
+    p_cam: np.ndarray  # (P, 3) camera-frame points
+    p_g: np.ndarray  # (P, 3) the points placed in G
+    R: np.ndarray  # (V, 3, 3) the views' rotations
+    r: np.ndarray  # (M,) signed point-to-plane residuals, metres
+    normal: np.ndarray  # (M, 3) the target's normal in G
+    cost: float  # the truncated cost (see `_matches`)
+
+
+def _matches(views: list[_View], pairs: list[tuple[int, int]], T: np.ndarray,
+             distance_m: float, s_cos: float) -> _Matches:  # fmt: skip
+    """Each source point's nearest point of its paired view within `distance_m` whose normal
+    is within the angle of cosine `s_cos`; the truncated cost is the mean of min(r^2,
+    distance^2) over every source point, one without a match counting distance^2."""
     R = T[:, :3, :3]
     sizes = np.array([len(v.p_cam) for v in views])
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -157,17 +189,71 @@ def _system(
     fa, fb = np.concatenate(fa_parts), np.concatenate(fb_parts)
     normal = n_G[fb]
     r = np.einsum("ij,ij->i", normal, p_G[fa] - p_G[fb])
+    cost = float(np.minimum(r * r, distance_m**2).sum()) + outliers * distance_m**2
+    return _Matches(fa, fb, owner, p_cam, p_G, R, r, normal, cost / max(total, 1))
+
+
+def _system(
+    views: list[_View], pairs: list[tuple[int, int]], T_G_camera: np.ndarray, F: np.ndarray,
+    distance_m: float, s_cos: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, float, int]:  # fmt: skip
+    """Normal equations (6x6, 6) of the point-to-plane residuals within `distance_m` at the
+    common correction F, the truncated cost, and the number of residuals."""
+    m = _matches(views, pairs, np.stack([T_G_camera[v.index] for v in views]) @ F, distance_m,
+                 s_cos)  # fmt: skip
     # r moves with F @ exp(omega, v) as n . R (omega x p + v) for each side's camera point p:
     # d r / d omega = p x (R^T n), d r / d v = R^T n.
-    a_side = np.einsum("kji,kj->ki", R[owner[fa]], normal)
-    b_side = np.einsum("kji,kj->ki", R[owner[fb]], normal)
+    a_side = np.einsum("kji,kj->ki", m.R[m.owner[m.fa]], m.normal)
+    b_side = np.einsum("kji,kj->ki", m.R[m.owner[m.fb]], m.normal)
     J = np.concatenate(
-        [np.cross(p_cam[fa], a_side) - np.cross(p_cam[fb], b_side), a_side - b_side], 1
+        [np.cross(m.p_cam[m.fa], a_side) - np.cross(m.p_cam[m.fb], b_side), a_side - b_side], 1
     )
-    cost = (float(np.minimum(r * r, distance_m**2).sum()) + outliers * distance_m**2) / max(
-        total, 1
-    )
-    return J.T @ J, J.T @ r, cost, len(r)
+    return J.T @ J, J.T @ m.r, m.cost, len(m.r)
+
+
+def _swing(
+    views: list[_View], pairs: list[tuple[int, int]], T: np.ndarray, s: RefineSettings,
+    s_cos: float, report: RefineReport,
+) -> np.ndarray:  # fmt: skip
+    """Each view turned about the grasp point (G's origin) by its own small horizontal-axis
+    rotation (the garment's swing), fitted jointly, the views' mean rotation held at zero and
+    the turn about the wrist axis left as reported; (V, 4, 4) poses."""
+    n = len(views)
+    omega = np.zeros((n, 2))
+    bound = np.radians(s.max_swing_deg)
+
+    def placed(w: np.ndarray) -> np.ndarray:
+        turn = np.tile(np.eye(4), (n, 1, 1))
+        turn[:, :3, :3] = Rotation.from_rotvec(np.c_[w, np.zeros(n)]).as_matrix()
+        return np.asarray(turn @ T)
+
+    mean_rows = np.tile(np.eye(2), (1, n))  # (2, 2n): the sum of every view's rotation
+    for distance in s.swing_distance_m:
+        m = _matches(views, pairs, placed(omega), distance, s_cos)
+        if len(m.r) < 2 * n:
+            return T
+        # n . (R(w) p) moves as w . (p x n) for a rotation about the origin.
+        ja, jb = np.cross(m.p_g[m.fa], m.normal)[:, :2], -np.cross(m.p_g[m.fb], m.normal)[:, :2]
+        J = np.zeros((len(m.r), 2 * n))
+        rows = np.arange(len(m.r))
+        for c in range(2):
+            np.add.at(J, (rows, 2 * m.owner[m.fa] + c), ja[:, c])
+            np.add.at(J, (rows, 2 * m.owner[m.fb] + c), jb[:, c])
+        H, g = J.T @ J, J.T @ m.r
+        scale = np.trace(H) / (2 * n)
+        H = H + s.damping * scale * np.eye(2 * n) + scale * mean_rows.T @ mean_rows
+        w = omega.ravel()
+        g = g + s.damping * scale * w + scale * mean_rows.T @ (mean_rows @ w)
+        omega = (w - np.linalg.solve(H, g)).reshape(n, 2)
+        angle = np.linalg.norm(omega, axis=1)
+        omega[angle > bound] = 0.0  # a view that swung past the bound keeps its pose
+    before = _matches(views, pairs, T, s.swing_distance_m[-1], s_cos).cost
+    after = _matches(views, pairs, placed(omega), s.swing_distance_m[-1], s_cos).cost
+    if s.min_gain is not None and not np.sqrt(after) < (1.0 - s.min_gain) * np.sqrt(before):
+        return T
+    report.swing_views = int((np.linalg.norm(omega, axis=1) > 0).sum())
+    report.swing_mean_deg = float(np.degrees(np.linalg.norm(omega, axis=1).mean()))
+    return placed(omega)
 
 
 def _exp(xi: np.ndarray) -> np.ndarray:
@@ -237,11 +323,14 @@ def refine_poses(
         report.reason = f"translation {moved * 100:.1f} cm over {s.max_translation_m * 100:g} cm"
     elif turned > s.max_rotation_deg:
         report.reason = f"rotation {turned:.1f} deg over {s.max_rotation_deg:g} deg"
-    elif not after < (1.0 - s.min_gain) * before:
+    elif s.min_gain is not None and not after < (1.0 - s.min_gain) * before:
         report.reason = (
             f"the views did not come closer ({after * 1000:.2f} mm against {before * 1000:.2f})"
         )
     else:
         report.applied, report.reason = True, "applied"
-        return np.asarray(T_G_camera @ F)
-    return T_G_camera
+    posed = np.asarray(T_G_camera @ F) if report.applied else np.array(T_G_camera, copy=True)
+    if s.swing:
+        index = [v.index for v in views]
+        posed[index] = _swing(views, pairs, posed[index], s, cos_max, report)
+    return posed

@@ -6,8 +6,8 @@ the function that the one-shot route calls, so that a session which has received
 holds exactly the cloud of one request with all of them (a test checks it bit for bit). The
 support planes are searched over all the crops so far, as one request does; the TSDF is
 integrated afresh from the kept crops at each answer, because an open3d voxel grid
-preallocates about 32 MB, too much to hold per open session, while integrating a crop costs
-about 2 ms (`reports/sessions.md`).
+preallocates about 32 MB, too much to hold per open session (measured in `reports/sessions.md`:
+the last answer of a 36-view session costs about half a one-shot request).
 
 `turn_coverage_deg` measures how much of the circle the views cover, and `StoppingRule` says
 when the answer is settled: the views cover at least `min_turn_deg` and the top probability
@@ -17,7 +17,7 @@ is at least `min_top_probability` (fitted on the product's own captures,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -65,6 +65,14 @@ class StoppingRule:
         )
 
 
+def _compact(crop: Crop | None) -> Crop | None:
+    """The crop with its pixel indices in 32 bits: the same pixels, a fifth less memory held
+    per frame."""
+    if crop is None:
+        return None
+    return replace(crop, rows=crop.rows.astype(np.int32), cols=crop.cols.astype(np.int32))
+
+
 def _crop_bytes(crop: Crop | None) -> int:
     if crop is None:
         return 0
@@ -73,7 +81,7 @@ def _crop_bytes(crop: Crop | None) -> int:
 
 def added_bytes(crops: list[Crop | None], n_frames: int) -> int:
     """What keeping these crops and their frames' two poses costs, bytes."""
-    return sum(_crop_bytes(c) for c in crops) + n_frames * 2 * 16 * 8
+    return sum(_crop_bytes(_compact(c)) for c in crops) + n_frames * 2 * 16 * 8
 
 
 @dataclass
@@ -107,7 +115,7 @@ class PartialCapture:
 
     def extend(self, frames: Capture, crops: list[Crop | None]) -> None:
         """Keep new frames' crops and poses (after `segment`)."""
-        self.crops = self.crops + crops
+        self.crops = self.crops + [_compact(c) for c in crops]
         self.T_world_camera = np.concatenate([self.T_world_camera, frames.T_world_camera])
         self.T_world_gripper = np.concatenate([self.T_world_gripper, frames.T_world_gripper])
         self.nbytes += added_bytes(crops, frames.n_frames)

@@ -156,7 +156,7 @@ def test_pose_refinement_is_asked_for_in_meta_and_reported_on_both_routes(tiny_b
         report = asked["pose_refinement"]
         assert set(report) >= {"applied", "reason", "translation_m", "rotation_deg", "views"}
         assert "refine" in asked["timings_ms"]
-        if not report["applied"]:  # exact poses: the correction is refused, the answer stays
+        if not report["applied"] and not report["swing_views"]:  # nothing moved: the same answer
             assert asked["probabilities"] == plain["probabilities"]
         sid = _open(client, turn, refine_poses=True).json()["session_id"]
         answer = _add(client, sid, turn, range(12)).json()

@@ -1,6 +1,6 @@
 """Pose refinement: a hand-eye error of 2 cm and 4 degrees smears the sample's cloud; the fitted
-correction brings its shape back, is refused on exact poses (the cloud left bit for bit), and
-is the same bits on every run."""
+correction brings its shape back, stays of noise size on exact poses (refused there, the cloud
+left bit for bit, when a gain check is asked for), and is the same bits on every run."""
 
 from __future__ import annotations
 
@@ -61,13 +61,22 @@ def test_a_hand_eye_error_is_corrected(sample):
     assert np.array_equal(again, refined)
 
 
-def test_exact_poses_keep_their_cloud(sample):
+def test_exact_poses_get_a_correction_of_noise_size(sample):
+    capture, clean = sample
+    report = RefineReport()
+    kept = fuse_capture(capture, PREP, refine=RefineSettings(min_gain=None), refine_report=report)
+    assert report.applied and report.translation_m < 0.01 and report.rotation_deg < 1.0
+    assert shape_error_m(kept, clean) < 0.005  # measured 3.2 mm: the fit's own noise
+    assert report.to_dict()["views"] == capture.n_frames
+
+
+def test_the_gain_check_keeps_exact_poses_bit_for_bit(sample):
     capture, clean = sample
     report = RefineReport()
     kept = fuse_capture(capture, PREP, refine=RefineSettings(), refine_report=report)
     assert not report.applied and "closer" in report.reason
+    assert report.swing_views == 0
     assert np.array_equal(kept, clean)
-    assert report.to_dict()["views"] == capture.n_frames
 
 
 def test_too_few_views_are_left_as_they_are(sample):

@@ -1,0 +1,1 @@
+"""Benchmark scripts: each is run as `python benchmarks/<name>.py` and writes its report."""

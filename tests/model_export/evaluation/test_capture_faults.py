@@ -1,0 +1,59 @@
+"""The capture-fault study: its captures are the benchmark's, its stopping rule is chosen on
+the product's own designs only, and the rule's figures count what a session would do."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model_export.evaluation import capture_faults as cf
+from model_export.evaluation.sources import Sizes, make_capture
+from service.pipeline.session import StoppingRule
+
+
+def _row(source: str, label: str, views: list[tuple[int, str, float, float]]) -> dict:
+    steps = [{"views": k, "label": y, "top": p, "turn_deg": t} for k, y, p, t in views]
+    return {"source": source, "label": label, "conditions": {}, "views": steps}
+
+
+def test_the_stopping_rule_refuses_foreign_rows():
+    own = [_row("in_distribution", "pants", [(3, "pants", 0.9, 20.0), (36, "pants", 0.9, 350.0)])]
+    cf.choose_rule(own)
+    with pytest.raises(ValueError, match="own|only"):
+        cf.choose_rule(own + [_row("foreign_meshes", "pants", [(36, "pants", 0.9, 350.0)])])
+
+
+def test_the_rule_stops_at_the_first_settled_view_and_counts_its_views():
+    rows = [
+        _row("in_distribution", "pants", [(3, "towel", 0.95, 20), (9, "pants", 0.9, 80),
+                                          (36, "pants", 0.5, 350)]),
+        _row("rest_shapes", "shirt", [(3, "shirt", 0.6, 20), (9, "towel", 0.7, 80),
+                                      (36, "shirt", 0.8, 350)]),
+    ]  # fmt: skip
+    f = cf.rule_figures(rows, StoppingRule(min_turn_deg=60, min_top_probability=0.85))
+    # the first stops at 9 views (right), the second never settles: all 36 views (right)
+    assert f == {"accuracy_at_stop": 1.0, "mean_views": 22.5, "accuracy_all_views": 1.0,
+                 "same_label_as_all_views": 1.0, "captures": 2}  # fmt: skip
+    rule, figures = cf.choose_rule(rows)
+    assert figures["accuracy_at_stop"] >= figures["accuracy_all_views"] - cf.RULE_TOLERANCE
+    assert figures["mean_views"] <= 22.5 and rule.chosen_on
+
+
+def test_the_cloud_errors_are_zero_on_the_mesh_itself():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    faces = np.array([[0, 1, 2], [1, 3, 2]])
+    samples = cf.surface_samples(v, faces, 5000, np.random.default_rng(0))
+    assert samples[:, 2].max() == 0 and samples[:, :2].min() >= 0 and samples[:, :2].max() <= 1
+    assert cf.cloud_errors_mm(samples, samples)["chamfer_mm"] == 0.0
+    shifted = cf.cloud_errors_mm(samples + [0, 0, 0.01], samples)
+    assert shifted["accuracy_mm"] == pytest.approx(10.0, abs=0.1)
+
+
+@pytest.mark.slow
+def test_the_study_renders_the_benchmarks_own_capture():
+    case = next(c for c in cf.study_cases(Sizes(test_items_per_class=1, configs_per_item=1))
+                if c.source == "in_distribution")  # fmt: skip
+    _, _, capture, rig = cf.nominal_capture(case)
+    reference, _ = make_capture(case, None)
+    assert rig is not None and np.array_equal(capture.depth_m, reference.depth_m)
+    assert np.array_equal(capture.T_world_gripper, reference.T_world_gripper)
