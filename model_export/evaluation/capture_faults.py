@@ -435,15 +435,19 @@ def markdown(summary: dict[str, Any], seconds: float | None) -> str:
              ""]  # fmt: skip
     full = [s for s, v in summary["sources"].items() if "hand-eye 0.5 cm 1 deg" in v["conditions"]]
     lines += [
-        "## Hand-eye error: accuracy (fused cloud to mesh, mm), without and with refinement",
+        "## Hand-eye error: accuracy (fused cloud to mesh / chamfer, mm), without and with "
+        "refinement",
         "",
     ]
     lines += ["| source | error | plain | refined (the service's: 0.2 % gain check) | F applied "
               "| refined, no gain check | F applied "
-              "| refine + fuse ms |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| refine + fuse ms (2 workers sharing the cores; alone: "
+              "reports/refine_latency.json) |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
 
     def cell(c: dict[str, Any]) -> str:
-        return f"{c['accuracy']:.3f} ({c.get('accuracy_mm', 0):.1f} mm)"
+        return (
+            f"{c['accuracy']:.3f} ({c.get('accuracy_mm', 0):.1f} / {c.get('chamfer_mm', 0):.1f} mm)"
+        )
 
     for s in full:
         c = summary["sources"][s]["conditions"]
