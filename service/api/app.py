@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -26,6 +27,12 @@ DESCRIPTION = (
     "Classifies a garment held hanging by a robot (pants, shorts, shirt, tshirt, towel) "
     "from the depth frames of one wrist turn, after Stria & Hlavac, IROS 2018."
 )
+
+
+async def _sweep_sessions(store: sessions.SessionStore, metrics: Metrics) -> None:
+    while True:
+        await asyncio.sleep(max(1.0, store.idle_s / 4.0))
+        metrics.sessions_open.set(len(store))  # len() closes the idle ones first
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -56,7 +63,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                     "classes": ",".join(bundle.classes)})  # fmt: skip
                 log.info("bundle %s from %s loaded and warmed up (%s ms)", bundle.bundle_id,
                          settings.bundle_dir, timings.ms)  # fmt: skip
-        yield
+        # Idle sessions are closed on every session request, and by this sweep in between, so
+        # that an abandoned session's frames do not stay in memory while only /v1/classify runs.
+        sweeper = asyncio.create_task(_sweep_sessions(app.state.sessions, metrics))
+        try:
+            yield
+        finally:
+            sweeper.cancel()
 
     app = FastAPI(
         title="Hanging-garment classifier", version="1.0.0", description=DESCRIPTION,

@@ -85,9 +85,9 @@ def fuse_capture(
     """Segment every frame, cut away support planes (floor, table, wall) and fuse the crops.
 
     floor_z_m : the floor's world height when the client knows it (else it is searched for).
-    refine : register each view to the model so far before it is integrated
-        (`pipeline.refine`; None: the reported poses as they are); refine_report says what
-        it did.
+    refine : before integration, fit one camera-pose correction that brings the views into
+        agreement, then each view's swing about the grasp point (`pipeline.refine`; None: the
+        reported poses as they are); refine_report says what it did.
 
     Returns
     -------

@@ -162,3 +162,30 @@ def test_pose_refinement_is_asked_for_in_meta_and_reported_on_both_routes(tiny_b
         answer = _add(client, sid, turn, range(12)).json()
         assert answer["pose_refinement"] == report
         assert answer["probabilities"] == asked["probabilities"]
+
+
+def test_an_abandoned_session_is_swept_without_another_session_request(tiny_bundle, turn):
+    import asyncio
+
+    from service.api.app import _sweep_sessions
+    from service.api.metrics import Metrics
+    from service.api.sessions import SessionStore
+    from service.pipeline.flow import Preprocessing
+    from service.pipeline.session import PartialCapture
+
+    store = SessionStore(max_sessions=2, idle_s=4.0, max_bytes=1 << 20)
+    now = [0.0]
+    store.clock = lambda: now[0]
+    prep = Preprocessing()
+    store.open(None, PartialCapture(turn.intrinsics, prep, prep.region))  # type: ignore[arg-type]
+    now[0] = 10.0
+    metrics = Metrics()
+
+    async def one_sweep() -> None:
+        task = asyncio.create_task(_sweep_sessions(store, metrics))
+        await asyncio.sleep(1.2)  # the sweep runs every max(1 s, idle / 4)
+        task.cancel()
+
+    asyncio.run(one_sweep())
+    assert store._sessions == {}
+    assert metrics.sessions_open._value.get() == 0
