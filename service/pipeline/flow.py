@@ -6,7 +6,10 @@ serving call these same functions.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -27,6 +30,19 @@ if TYPE_CHECKING:
     from service.pipeline.encoder import OnnxEncoder
 
 PIPELINE_VERSION = 1
+
+
+SEGMENT_THREADS = max(1, int(os.environ.get("GARMENT_SEGMENT_THREADS", "2")))
+SEGMENT_IN_PARALLEL_FROM = 4  # frames; fewer are not worth a thread hand-off
+_POOL: list[ThreadPoolExecutor] = []
+_POOL_LOCK = threading.Lock()
+
+
+def _segment_pool() -> ThreadPoolExecutor:
+    with _POOL_LOCK:
+        if not _POOL:
+            _POOL.append(ThreadPoolExecutor(SEGMENT_THREADS, thread_name_prefix="segment"))
+        return _POOL[0]
 
 
 @dataclass(frozen=True)
@@ -105,12 +121,17 @@ def segment_capture(
     """Each frame's crop of the region below the gripper (None where nothing is in it); every
     frame on its own, so a session can segment frames as they arrive."""
     t = time.perf_counter()
-    crops = [
-        segment_frame(d, capture.intrinsics, Tc, Tg, region)
-        for d, Tc, Tg in zip(
-            capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True
-        )
-    ]
+    frames = zip(capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True)
+
+    def one(frame: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Crop | None:
+        return segment_frame(frame[0], capture.intrinsics, frame[1], frame[2], region)
+
+    # Frames are independent until integration: both cores segment them (numpy releases the
+    # GIL in its array work), in order, each frame the same bits as alone.
+    if capture.n_frames >= SEGMENT_IN_PARALLEL_FROM:
+        crops = list(_segment_pool().map(one, frames))
+    else:
+        crops = [one(f) for f in frames]
     if timings is not None:
         timings.stage("segment", t)
     return crops
