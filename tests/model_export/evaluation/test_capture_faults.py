@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from model_export.datasets.foreign import FOREIGN_ROOT
+from model_export.datasets.garment_set import GarmentConfig
 from model_export.evaluation import capture_faults as cf
-from model_export.evaluation.sources import Sizes, make_capture
+from model_export.evaluation.sources import ITEM_SEED_BASE, Case, Sizes, make_capture
 from service.pipeline.session import StoppingRule
 
 
@@ -51,8 +53,11 @@ def test_the_cloud_errors_are_zero_on_the_mesh_itself():
 
 @pytest.mark.slow
 def test_the_study_renders_the_benchmarks_own_capture():
-    case = next(c for c in cf.study_cases(Sizes(test_items_per_class=1, configs_per_item=1))
-                if c.source == "in_distribution")  # fmt: skip
+    # the benchmark's first in-distribution case, made here so that no foreign mesh is read
+    garment = GarmentConfig("pants", ITEM_SEED_BASE["in_distribution"], "random", config_seed=0)
+    case = Case("in_distribution", garment, "product", 36, ITEM_SEED_BASE["in_distribution"] * 10)
+    if FOREIGN_ROOT.exists():  # the case list also names the foreign meshes
+        assert case in cf.study_cases(Sizes())
     _, _, capture, rig = cf.nominal_capture(case)
     reference, _ = make_capture(case, None)
     assert rig is not None and np.array_equal(capture.depth_m, reference.depth_m)
