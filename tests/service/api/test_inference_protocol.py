@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -44,6 +45,19 @@ def test_json_tensors_get_the_answer_of_the_multipart_route(client):
     expected = [plain["probabilities"][c] for c in body["parameters"]["classes"]]
     assert np.allclose(out["probabilities"]["data"], expected, atol=1e-6)
     assert body["parameters"]["n_points_fused"] == plain["n_points_fused"]
+
+
+def test_refine_poses_is_a_request_parameter_and_its_outcome_a_response_one(client):
+    cap = sphere_capture(n_frames=6)
+    meta = json.loads(_meta(cap))
+    meta["refine_poses"] = True
+    plain = client.post("/v1/classify", data={"meta": json.dumps(meta)},
+                        files={"depth": ("d.npy", _npy(_mm(cap)))}).json()  # fmt: skip
+    body = client.post(f"/v2/models/{MODEL}/infer", json={
+        "inputs": _tensors(cap), "parameters": {"refine_poses": True}}).json()  # fmt: skip
+    assert body["parameters"]["pose_refinement_applied"] == plain["pose_refinement"]["applied"]
+    unasked = client.post(f"/v2/models/{MODEL}/infer", json={"inputs": _tensors(cap)}).json()
+    assert "pose_refinement_applied" not in unasked["parameters"]
 
 
 def test_protocol_errors_are_error_objects_with_the_stable_code(client):
