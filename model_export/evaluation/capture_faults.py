@@ -30,7 +30,6 @@ Results are cached per capture (resumable); the report is `reports/capture_fault
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import multiprocessing
 import os
@@ -45,11 +44,18 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from model_export.datasets.captures import hang_config, render_with
-from model_export.datasets.foreign import ForeignConfig, hang_foreign
-from model_export.evaluation.sources import FOREIGN_SOURCES, SOURCES, Case, Sizes, cases
-from model_export.sensor.render import render_capture
-from model_export.sensor.rig import SensorRig, sample_rig
+from model_export.datasets.captures import render_with
+from model_export.evaluation.sources import (
+    FOREIGN_SOURCES,
+    Case,
+    Sizes,
+    capture_rng,
+    cases,
+    code_digest,
+    hang_case,
+)
+from model_export.sensor.render import framing_rig, render_capture
+from model_export.sensor.rig import SensorRig
 from service.bundle import Bundle, load_bundle
 from service.errors import ClientError
 from service.pipeline.capture import Capture
@@ -127,15 +133,6 @@ def _frames(cap: Capture, keep: Iterable[int] | np.ndarray) -> Capture:
                    cap.T_world_gripper[keep])  # fmt: skip
 
 
-def _hang(case: Case, foreign_root: Path | None) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(case.garment, ForeignConfig):
-        hung = (
-            hang_foreign(case.garment, foreign_root) if foreign_root else hang_foreign(case.garment)
-        )
-        return hung.vertices_gripper_m, hung.faces
-    return hang_config(case.garment, case.solver, case.family)
-
-
 def _swing(n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 4, 4) the garment's pose in the gripper frame: a pendulum swing about the grasp
     point, about a drawn horizontal axis, of up to SWING_DEG."""
@@ -152,16 +149,13 @@ def nominal_capture(
 ) -> tuple[np.ndarray, np.ndarray, Capture, SensorRig | None]:
     """The case hung and rendered as the benchmark does (`sources.make_capture`), with its
     mesh and, on the product's rig, the drawn rig (to render variants of the same turn)."""
-    v, faces = _hang(case, foreign_root)
-    rng = np.random.default_rng([case.seed, SOURCES.index(case.source)])
+    v, faces = hang_case(case, foreign_root)
+    rng = capture_rng(case)
     if case.rig != "product":
         capture, _ = render_with(case.rig, v, faces, case.n_views, rng)
         return v, faces, capture, None
     # as `render_with` draws the product's rig (`sensor.render.frame_and_render`)
-    length = float(max(0.2, -v[:, 2].min()))
-    radius = float(max(0.1, np.sqrt((v[:, :2] ** 2).sum(1)).max()))
-    rig = sample_rig(rng, n_views=case.n_views, width=640, height=480,
-                     garment_length_m=length, garment_radius_m=radius)  # fmt: skip
+    rig = framing_rig(v, case.n_views, 640, 480, rng)
     return v, faces, render_capture(v, faces, rig, rng), rig
 
 
@@ -252,15 +246,11 @@ def cache_tag() -> str:
     """Changes with the default bundle's model files (not bundle.json, which this study writes
     into) and any code that makes or reads a capture."""
     manifest = json.loads((DEFAULT_BUNDLE / "bundle.json").read_text())
-    digest = hashlib.sha256(json.dumps([manifest["files"], manifest["preprocessing"]]).encode())
-    root = Path(__file__).resolve().parents[2]
+    seed = json.dumps([manifest["files"], manifest["preprocessing"]]).encode()
     patterns = ("model_export/garments/*.py", "model_export/sensor/*.py",
                 "model_export/datasets/foreign.py", "model_export/datasets/captures.py",
                 "model_export/evaluation/capture_faults.py", "service/pipeline/*.py")  # fmt: skip
-    for pattern in patterns:
-        for path in sorted(root.glob(pattern)):
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:12]
+    return code_digest(seed, patterns)
 
 
 def _work(args: tuple[Case, Path, Path | None, Path | None]) -> str:

@@ -132,15 +132,23 @@ def cases(sizes: Sizes, foreign_root: Path | None = None) -> list[Case]:
     return out
 
 
-def make_capture(case: Case, foreign_root: Path | None) -> tuple[Capture, str]:
-    """Hang and render one case with its rig; the capture and the camera's name."""
+def hang_case(case: Case, foreign_root: Path | None) -> tuple[np.ndarray, np.ndarray]:
+    """The case's garment hung by its solver: gripper-frame vertices and faces."""
     if isinstance(case.garment, ForeignConfig):
         hung = hang_foreign(case.garment, foreign_root or FOREIGN_ROOT)
-        v, faces = hung.vertices_gripper_m, hung.faces
-    else:
-        v, faces = hang_config(case.garment, case.solver, case.family)
-    rng = np.random.default_rng([case.seed, SOURCES.index(case.source)])
-    return render_with(case.rig, v, faces, case.n_views, rng)
+        return hung.vertices_gripper_m, hung.faces
+    return hang_config(case.garment, case.solver, case.family)
+
+
+def capture_rng(case: Case) -> np.random.Generator:
+    """The generator that draws the case's rig, arm jitter and sensor noise."""
+    return np.random.default_rng([case.seed, SOURCES.index(case.source)])
+
+
+def make_capture(case: Case, foreign_root: Path | None) -> tuple[Capture, str]:
+    """Hang and render one case with its rig; the capture and the camera's name."""
+    v, faces = hang_case(case, foreign_root)
+    return render_with(case.rig, v, faces, case.n_views, capture_rng(case))
 
 
 def make_entry(case: Case, prep: Preprocessing, foreign_root: Path | None) -> dict[str, Any]:
@@ -162,13 +170,18 @@ _SOURCES_OF_A_CAPTURE = ("model_export/garments/*.py", "model_export/sensor/*.py
                          "model_export/evaluation/clouds.py", "service/pipeline/*.py")  # fmt: skip
 
 
-def cache_tag(prep: Preprocessing) -> str:
-    """A folder name that changes with the preprocessing or any code that makes a capture."""
-    digest = hashlib.sha256(json.dumps(prep.to_dict(), sort_keys=True).encode())
-    for pattern in _SOURCES_OF_A_CAPTURE:
+def code_digest(seed: bytes, patterns: tuple[str, ...]) -> str:
+    """12 hex digits that change with `seed` or any file the glob patterns name."""
+    digest = hashlib.sha256(seed)
+    for pattern in patterns:
         for path in sorted(_PACKAGES.glob(pattern)):
             digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
+
+
+def cache_tag(prep: Preprocessing) -> str:
+    """A folder name that changes with the preprocessing or any code that makes a capture."""
+    return code_digest(json.dumps(prep.to_dict(), sort_keys=True).encode(), _SOURCES_OF_A_CAPTURE)
 
 
 def _path(cache: Path, case: Case) -> Path:

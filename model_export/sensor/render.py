@@ -114,6 +114,21 @@ def render_capture(
     return render_labelled(vertices_gripper_m, faces, rig, rng, garment_motion).capture
 
 
+def framing_rig(
+    vertices_gripper_m: np.ndarray, n_views: int, width: int, height: int, rng: np.random.Generator
+) -> SensorRig:
+    """Draw a rig that frames this hung mesh (its length and swing radius)."""
+    v = vertices_gripper_m
+    return sample_rig(
+        rng,
+        n_views=n_views,
+        width=width,
+        height=height,
+        garment_length_m=float(max(0.2, -v[:, 2].min())),
+        garment_radius_m=float(max(0.1, np.sqrt((v[:, :2] ** 2).sum(1)).max())),
+    )
+
+
 def frame_and_render(
     vertices_gripper_m: np.ndarray,
     faces: np.ndarray,
@@ -122,7 +137,7 @@ def frame_and_render(
     height: int,
     rng: np.random.Generator,
 ) -> Capture:
-    """Draw a rig that frames this hung mesh (its length and swing radius) and render it.
+    """Draw a rig that frames this hung mesh (`framing_rig`) and render it.
 
     Parameters
     ----------
@@ -130,13 +145,5 @@ def frame_and_render(
     faces : (F, 3) int32.
     rng : draws the rig, then the arm jitter and the sensor noise.
     """
-    v = vertices_gripper_m
-    rig = sample_rig(
-        rng,
-        n_views=n_views,
-        width=width,
-        height=height,
-        garment_length_m=float(max(0.2, -v[:, 2].min())),
-        garment_radius_m=float(max(0.1, np.sqrt((v[:, :2] ** 2).sum(1)).max())),
-    )
-    return render_capture(v, faces, rig, rng)
+    rig = framing_rig(vertices_gripper_m, n_views, width, height, rng)
+    return render_capture(vertices_gripper_m, faces, rig, rng)

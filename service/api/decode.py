@@ -15,7 +15,14 @@ from PIL import Image
 from pydantic import BaseModel, ValidationError
 from scipy.spatial.transform import Rotation
 
-from service.api.schemas import DEPTH_UNITS, ClassifyMeta, PoseIn, SessionFrames
+from service.api.schemas import (
+    DEPTH_UNITS,
+    ClassifyMeta,
+    IntrinsicsIn,
+    PoseIn,
+    RegionIn,
+    SessionFrames,
+)
 from service.errors import InvalidCapture, InvalidMeta, InvalidPointCloud, UnsupportedMedia
 from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
 from service.pipeline.segment import Region
@@ -182,13 +189,19 @@ def parse_json_part(meta_json: str | bytes, schema: type[M]) -> M:
         raise InvalidMeta("meta is invalid: " + validation_message(list(exc.errors()))) from exc
 
 
-def region_from_meta(meta: ClassifyMeta, default: Region) -> Region:
+def region_from_meta(region: RegionIn | None, default: Region) -> Region:
     """The request's region, its unset fields taken from the bundle's default."""
-    if meta.region is None:
+    if region is None:
         return default
-    given = meta.region.model_dump(exclude_none=True)
+    given = region.model_dump(exclude_none=True)
     values = {**default.__dict__, **given}
     return Region(**values)
+
+
+def intrinsics_from_wire(i: IntrinsicsIn) -> Intrinsics:
+    """The wire intrinsics (either pinhole form) as the pipeline's Intrinsics."""
+    fx, fy, cx, cy = i.pinhole()
+    return Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=i.width, height=i.height)
 
 
 def pose_matrix(pose: list[list[float]] | PoseIn, what: str) -> np.ndarray:
@@ -232,13 +245,23 @@ def _poses(value: Any, what: str) -> np.ndarray:
 
 def capture_from_wire(meta: ClassifyMeta, parts: list[DepthPart]) -> Capture:
     """Decode and validate a whole request body."""
-    depth_m = decode_depth(parts, DEPTH_UNITS[meta.depth_unit])
-    i = meta.intrinsics
-    fx, fy, cx, cy = i.pinhole()
-    intrinsics = Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=i.width, height=i.height)
-    T_world_camera = _poses(meta.T_world_camera, "T_world_camera")
-    T_world_gripper = _poses(meta.T_world_gripper, "T_world_gripper")
-    return validate_capture(depth_m, intrinsics, T_world_camera, T_world_gripper)
+    return capture_from_parts(meta.intrinsics, meta.depth_unit, meta.T_world_camera,
+                              meta.T_world_gripper, parts)  # fmt: skip
+
+
+def capture_from_parts(
+    intrinsics: IntrinsicsIn,
+    depth_unit: str,
+    T_world_camera: Any,
+    T_world_gripper: Any,
+    parts: list[DepthPart],
+) -> Capture:
+    """Decode and validate depth parts with their wire intrinsics and poses (a session's batch
+    brings its poses, the session the rest)."""
+    depth_m = decode_depth(parts, DEPTH_UNITS[depth_unit])
+    return validate_capture(depth_m, intrinsics_from_wire(intrinsics),
+                            _poses(T_world_camera, "T_world_camera"),
+                            _poses(T_world_gripper, "T_world_gripper"))  # fmt: skip
 
 
 MAX_CLOUD_POINTS = 2_000_000

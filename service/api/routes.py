@@ -88,7 +88,7 @@ def classify(
     raw, parts = read_parts(meta, depth)
     parsed = parse_meta(raw)
     capture = capture_from_wire(parsed, parts)
-    region = region_from_meta(parsed, bundle.preprocessing.region)
+    region = region_from_meta(parsed.region, bundle.preprocessing.region)
     timings.stage("decode", t0)
     refine, report = refinement(request, parsed.refine_poses)
     points = fuse_capture(capture, bundle.preprocessing, region, timings, parsed.floor_z_m,

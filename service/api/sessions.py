@@ -24,7 +24,8 @@ from typing import Any
 from fastapi import APIRouter, Request, UploadFile
 
 from service.api.decode import (
-    capture_from_wire,
+    capture_from_parts,
+    intrinsics_from_wire,
     parse_frames_meta,
     region_from_meta,
 )
@@ -39,12 +40,12 @@ from service.api.dependencies import (
 from service.api.errors import RESPONSES
 from service.api.metrics import Metrics
 from service.api.schemas import (
-    ClassifyMeta,
     ErrorResponse,
     SessionAnswer,
     SessionInfo,
     SessionOpen,
 )
+from service.bundle import Bundle
 from service.errors import (
     EmptyPointCloud,
     EmptyRegion,
@@ -54,7 +55,6 @@ from service.errors import (
     SessionNotFound,
     TooManySessions,
 )
-from service.pipeline.capture import Intrinsics
 from service.pipeline.flow import Timings, classify_cloud
 from service.pipeline.session import PartialCapture, StoppingRule, added_bytes
 
@@ -153,11 +153,9 @@ def _count(request: Request) -> None:
                      responses=SESSION_RESPONSES)  # fmt: skip
 def open_session(request: Request, bundle: ReadyBundle, spec: SessionOpen) -> SessionInfo:
     """Open a session for one wrist turn: the camera, the region and the threshold."""
-    fx, fy, cx, cy = spec.intrinsics.pinhole()
-    intrinsics = Intrinsics(fx, fy, cx, cy, spec.intrinsics.width, spec.intrinsics.height)
-    as_meta = ClassifyMeta.model_construct(region=spec.region)
-    region = region_from_meta(as_meta, bundle.preprocessing.region)
-    partial = PartialCapture(intrinsics, bundle.preprocessing, region, spec.floor_z_m)
+    region = region_from_meta(spec.region, bundle.preprocessing.region)
+    partial = PartialCapture(intrinsics_from_wire(spec.intrinsics), bundle.preprocessing, region,
+                             spec.floor_z_m)  # fmt: skip
     store = _store(request)
     session = store.open(spec, partial)
     _count(request)
@@ -206,7 +204,7 @@ def add_frames(
 
 def _add(
     request: Request,
-    bundle: Any,
+    bundle: Bundle,
     store: SessionStore,
     session: Session,
     meta: str | UploadFile,
@@ -223,11 +221,8 @@ def _add(
             "without a fixed camera pose."
         )
     T_world_camera = spec.T_world_camera if frames.T_world_camera is None else frames.T_world_camera
-    as_meta = ClassifyMeta.model_construct(
-        intrinsics=spec.intrinsics, depth_unit=spec.depth_unit, T_world_camera=T_world_camera,
-        T_world_gripper=frames.T_world_gripper,
-    )  # fmt: skip
-    capture = capture_from_wire(as_meta, parts)
+    capture = capture_from_parts(spec.intrinsics, spec.depth_unit, T_world_camera,
+                                 frames.T_world_gripper, parts)  # fmt: skip
     timings.stage("decode", t0)
     partial = session.partial
     crops = partial.segment(capture, timings)

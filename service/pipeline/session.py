@@ -74,14 +74,15 @@ def _compact(crop: Crop | None) -> Crop | None:
 
 
 def _crop_bytes(crop: Crop | None) -> int:
+    """What the crop takes once held (`_compact`: 4-byte pixel indices)."""
     if crop is None:
         return 0
-    return crop.depth_m.nbytes + crop.rows.nbytes + crop.cols.nbytes + crop.points_m.nbytes
+    return crop.depth_m.nbytes + 4 * (len(crop.rows) + len(crop.cols)) + crop.points_m.nbytes
 
 
 def added_bytes(crops: list[Crop | None], n_frames: int) -> int:
     """What keeping these crops and their frames' two poses costs, bytes."""
-    return sum(_crop_bytes(_compact(c)) for c in crops) + n_frames * 2 * 16 * 8
+    return sum(_crop_bytes(c) for c in crops) + n_frames * 2 * 16 * 8
 
 
 @dataclass
