@@ -31,3 +31,19 @@ def expected_calibration_error(
     filled = count > 0
     ece = float((count[filled] / count.sum() * np.abs(acc[filled] - conf[filled])).sum())
     return ece, edges, conf, acc, count
+
+
+def ece_noise_floor(
+    confidence: np.ndarray, n_bins: int = 10, draws: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """The ECE that a perfectly calibrated classifier with these top probabilities would show on
+    this many samples, from chance alone: (mean, 90th percentile) over `draws` simulated
+    outcomes, each answer right with probability equal to its confidence. An ECE below the
+    mean cannot be told from perfect calibration on so few samples."""
+    confidence = np.asarray(confidence, dtype=np.float64)
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    which = np.clip(np.digitize(confidence, edges[1:-1], right=True), 0, n_bins - 1)
+    onehot = np.eye(n_bins)[which]
+    right = np.random.default_rng(seed).random((draws, len(confidence))) < confidence
+    ece = np.abs((right - confidence) @ onehot).sum(axis=1) / len(confidence)
+    return float(ece.mean()), float(np.quantile(ece, 0.9))

@@ -9,10 +9,11 @@ candidate (which descriptors join the encoder's feature, which linear model, whi
 by **leave one family out** on that set: each held-out group is a design family and solver
 (sewn/XPBD, sewn/mass-spring, 3-D rest shapes) or a rig (the product's, the second profile),
 fitted on the rest. The candidate with the best mean held-out accuracy is fitted on all of it,
-its probabilities those of the logistic regression itself or calibrated with sigmoids fitted on
-the same held-out groups, whichever has the lower expected calibration error on families held
-out in a nested loop (so that they are honest on families a model did not see, not only on new
-items). The cross-design benchmark's
+its probabilities those of the logistic regression itself, or calibrated (sigmoids fitted on
+the same held-out groups, one temperature, or a temperature that rises with the input's
+distance from the training features: `service.pipeline.novelty`), whichever has the lower
+expected calibration error on families held out in a nested loop (so that they are honest on
+families a model did not see, not only on new items). The cross-design benchmark's
 sources, the foreign meshes above all, reach no fit and no choice here.
 """
 
@@ -38,6 +39,7 @@ from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
 from model_export.bundles.features import parallel_features
+from model_export.bundles.novelty import fit_novelty, item_splits
 from model_export.bundles.scoring import expected_calibration_error
 from model_export.bundles.svm import linear_svm
 from model_export.bundles.write import write_bundle
@@ -49,12 +51,14 @@ from service.pipeline.encoder import FEATURE_DIM
 
 DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("fpfh",), ("size", "fpfh"))
 MODELS = ("svm", "logreg")
-C_GRID = (0.001, 0.003, 0.01, 0.03)
+C_GRID = (0.001, 0.003, 0.01, 0.03, 0.1)
 # "none": a logistic regression's own probabilities; "sigmoid": per class, fitted on each
 # held-out group in turn, the group models averaged; "temperature": one temperature for the
 # logistic regression's logits, fitted on the predictions for every group by a model that never
-# saw it (so it is the temperature of families unseen).
-CALIBRATIONS = ("none", "sigmoid", "temperature")
+# saw it (so it is the temperature of families unseen); "novelty": a temperature rising with the
+# input's distance from the training features, fitted on family and item hold-outs
+# (`model_export.bundles.novelty`).
+CALIBRATIONS = ("none", "sigmoid", "temperature", "novelty")
 TEMPERATURE_BOUNDS = (0.05, 20.0)
 WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
 # Where the wide set lies and where its features are cached (per shard and encoder hash), for
@@ -115,8 +119,15 @@ def held_out_accuracy(
 
 
 def fit_recipe(x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray], c: Candidate,
-               calibration: str) -> BaseEstimator:  # fmt: skip
-    """The candidate fitted on all of `x`, its probabilities calibrated as named."""
+               calibration: str, items: np.ndarray | None = None) -> BaseEstimator:  # fmt: skip
+    """The candidate fitted on all of `x`, its probabilities calibrated as named (`items`, one
+    name per row, for the novelty temperature's item hold-outs)."""
+    if calibration == "novelty":
+        if c.model != "logreg" or items is None:
+            raise ValueError("the novelty temperature scales a logistic regression's logits and "
+                             "needs the items to hold out")  # fmt: skip
+        splits = family_splits(groups) + item_splits(items)
+        return fit_novelty(lambda: make_model(c.model, c.C), x, labels, splits)
     if calibration == "none":
         if c.model != "logreg":
             raise ValueError("only the logistic regression has probabilities of its own")
@@ -171,6 +182,7 @@ def held_out_calibration(
     groups: dict[str, np.ndarray],
     c: Candidate,
     calibration: str,
+    items: np.ndarray | None = None,
 ) -> dict[str, dict[str, float]]:
     """Nested: each group held out, the calibrated recipe fitted on the rest (sigmoids on the
     rest's own groups); accuracy and ECE on the held-out group."""
@@ -179,7 +191,8 @@ def held_out_calibration(
     for name, g in groups.items():
         rest = {k: m[~g] for k, m in groups.items() if k != name}
         inner = {k: m for k, m in rest.items() if m.any() and not m.all()}
-        model = fit_recipe(x[~g], labels[~g], inner, c, calibration)
+        model = fit_recipe(x[~g], labels[~g], inner, c, calibration,
+                           None if items is None else items[~g])  # fmt: skip
         proba = model.predict_proba(x[g])
         order = list(model.classes_)
         truth = np.array([order.index(y) for y in labels[g]])
@@ -262,11 +275,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     # max keeps the first of equals, and simpler candidates come first.
     best_mean, chosen = max(scored, key=lambda r: r[0])
     options = [k for k in CALIBRATIONS if k == "sigmoid" or chosen.model == "logreg"]
-    calibrations = {k: held_out_calibration(features, labels, groups, chosen, k) for k in options}
+    items = tags["item"].astype(str)
+    calibrations = {k: held_out_calibration(features, labels, groups, chosen, k, items)
+                    for k in options}  # fmt: skip
     mean_ece = {k: float(np.mean([v["ece"] for v in r.values()])) for k, r in calibrations.items()}
     calibration = min(options, key=lambda k: mean_ece[k])
     x = features[:, columns(chosen.descriptors)]
-    estimator = fit_recipe(x, labels, groups, chosen, calibration)
+    estimator = fit_recipe(x, labels, groups, chosen, calibration, items)
     prep = replace(full_prep, descriptors=chosen.descriptors)
     paper = json.loads((a.encoder_bundle / "bundle.json").read_text())
     provenance = {

@@ -28,12 +28,14 @@ def hang_config(
     family: str = "sewn",
     wide: bool = False,
     max_frames: int | None = None,
+    draw: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float32 gripper-frame vertices and (F, 3) faces of the settled configuration;
-    `max_frames` stops the solver early (a partially settled shape)."""
+    `max_frames` stops the solver early (a partially settled shape); `draw` 2 gives rest shapes
+    the second draw's styles (`garments.rest_shapes.Style`)."""
     sim = DEFAULT_SIM if max_frames is None else replace(DEFAULT_SIM, max_frames=max_frames)
     if family == "rest_shape":
-        vertices, faces = rest_shape_garment(g.class_name, g.item_seed)
+        vertices, faces = rest_shape_garment(g.class_name, g.item_seed, draw)
         rng = np.random.default_rng([g.item_seed, g.config_seed, 0x3E])
         shaped = hang_rest_mesh(vertices, faces, g.class_name, g.grasp_mode, rng, sim)
         return shaped.vertices_gripper_m, shaped.faces

@@ -14,6 +14,11 @@ Configuration `i` is drawn from its index alone (ranges stated once, here):
 - rig: the product's 60 %, the second profile (`sensor.profiles`) 40 %; 36 views on the
   product's rig.
 
+From configuration 10,000 on (`DRAW2_START`, the second draw) the family is half sewn, half
+3-D rest shapes, and the rest shapes take the `garments.rest_shapes.Style` choices too (arms
+below the horizontal, a wider stance, raised collars, the cloth's resolution). Everything else
+is drawn as before, so configurations below 10,000 are what they always were.
+
 Each configuration is fused by the service's pipeline; 2,048 points of the cloud are kept,
 quantised to 16 bits in the cloud's bounding box, in shards of `--shard` configurations
 (resumable: a shard on disk is never made again). Everything else regenerates from the index.
@@ -38,8 +43,14 @@ from service.errors import ClientError
 from service.pipeline.flow import Preprocessing, fuse_capture
 
 ITEM_SEED_BASE = 3_000_000
+DRAW2_START = 10_000
 N_POINTS = 2048
 FIELDS = ("label", "item", "family", "solver", "rig", "camera", "grasp")
+
+
+def draw_of(i: int) -> int:
+    """Which draw configuration i belongs to: 1 below `DRAW2_START`, 2 from it on."""
+    return 1 if i < DRAW2_START else 2
 
 
 def config_of(i: int) -> dict[str, Any]:
@@ -47,7 +58,8 @@ def config_of(i: int) -> dict[str, Any]:
     item_seed = ITEM_SEED_BASE + i // 2
     cls = GARMENT_CLASSES[(i // 2) % len(GARMENT_CLASSES)]
     per_item = np.random.default_rng([item_seed, 0x5E7])
-    family = "sewn" if per_item.random() < 0.7 else "rest_shape"
+    draw = draw_of(i)
+    family = "sewn" if per_item.random() < (0.7 if draw == 1 else 0.5) else "rest_shape"
     rng = np.random.default_rng([i, 0x5E8])
     solver = "xpbd" if family == "rest_shape" or rng.random() < 0.75 else "mass_spring"
     sewn_xpbd = family == "sewn" and solver == "xpbd"
@@ -55,7 +67,7 @@ def config_of(i: int) -> dict[str, Any]:
     grasp = grasps[int(rng.integers(len(grasps)))]
     max_frames = int(rng.integers(60, 201)) if rng.random() < 0.3 else None
     rig = "product" if rng.random() < 0.6 else "second"
-    return {"index": i, "label": cls, "item_seed": item_seed, "family": family,
+    return {"index": i, "label": cls, "item_seed": item_seed, "family": family, "draw": draw,
             "solver": solver, "grasp": grasp, "max_frames": max_frames, "rig": rig}  # fmt: skip
 
 
@@ -77,7 +89,8 @@ def make_row(i: int) -> dict[str, Any]:
     """Hang, render and fuse configuration i; its quantised 2,048 points and tags."""
     c = config_of(i)
     g = GarmentConfig(c["label"], c["item_seed"], c["grasp"], config_seed=i % 2)
-    v, faces = hang_config(g, c["solver"], c["family"], wide=True, max_frames=c["max_frames"])
+    v, faces = hang_config(g, c["solver"], c["family"], wide=True, max_frames=c["max_frames"],
+                           draw=c["draw"])  # fmt: skip
     capture, camera = render_with(c["rig"], v, faces, 36, np.random.default_rng([i, 0x5E9]))
     row = {**c, "camera": camera, "item": f"wide-{c['label']}-{c['item_seed']}"}
     try:

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from model_export.bundles.features import encoder_features
-from model_export.bundles.scoring import expected_calibration_error
+from model_export.bundles.scoring import ece_noise_floor, expected_calibration_error
 from model_export.bundles.svm import fit_svm
 from model_export.bundles.wide import (
     FEATURE_CACHE,
@@ -85,7 +85,8 @@ def fit_wide(features: np.ndarray, tags: dict[str, np.ndarray], recipe: Candidat
         raise ValueError("only the wide training set may be fitted on here")
     x = features[:, columns(recipe.descriptors, encoder)]
     labels = tags["label"].astype(str)
-    estimator = fit_recipe(x, labels, family_groups(tags), recipe, calibration)
+    estimator = fit_recipe(x, labels, family_groups(tags), recipe, calibration,
+                           tags["item"].astype(str))  # fmt: skip
     return GarmentClassifier(estimator, GARMENT_CLASSES)
 
 
@@ -192,6 +193,8 @@ def evaluate(entries: list[Entry], bundles: dict[str, Bundle], wide: tuple | Non
             if proba is not None:
                 ece, edges, conf, acc, count = expected_calibration_error(proba, truth)
                 results[source][method]["ece"] = round(ece, 4)
+                floor = ece_noise_floor(proba.max(1))
+                results[source][method]["ece_floor"] = [round(f, 4) for f in floor]
                 results[source][method]["mean_top_probability"] = round(
                     float(proba.max(1).mean()), 4
                 )
@@ -291,6 +294,17 @@ def markdown(report: dict[str, Any]) -> str:
         if all("ece" in v[m] for v in every.values()):
             eces = " | ".join(f"{v[m]['ece']:.3f}" for v in every.values())
             lines.append(f"| {METHODS[m]} | {eces} |")
+    if all("ece_floor" in v["default_bundle"] for v in every.values()):
+        floors = " | ".join(f"{v['default_bundle']['ece_floor'][0]:.3f} "
+                            f"({v['default_bundle']['ece_floor'][1]:.3f})"
+                            for v in every.values())  # fmt: skip
+        lines += ["", "What chance alone gives on so few captures: the ECE that a perfectly "
+                  "calibrated model with the default bundle's confidences would show, mean "
+                  "(90th percentile) over 2,000 simulated outcomes "
+                  "(`model_export.bundles.scoring.ece_noise_floor`). An ECE below the mean "
+                  "cannot be told from perfect calibration here.", "",
+                  "| | " + " | ".join(every) + " |", "|---|" + "---|" * len(every),
+                  f"| noise floor, default bundle | {floors} |"]  # fmt: skip
     lines += ["", "![reliability](figures/generalization_reliability.png)", "",
               "## Abstaining: `confidence_threshold` against coverage (default bundle)", "",
               "| threshold | " + " | ".join(every) + " |",

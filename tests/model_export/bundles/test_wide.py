@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model_export.bundles.scoring import expected_calibration_error
+from model_export.bundles.scoring import ece_noise_floor, expected_calibration_error
 from model_export.bundles.wide import (
     Candidate,
     fit_recipe,
@@ -72,3 +72,12 @@ def test_on_held_out_families_the_temperature_is_better_calibrated_than_none():
 def test_the_scoring_ece_is_zero_for_perfectly_calibrated_certainty():
     proba = np.eye(5)[np.arange(50) % 5]
     assert expected_calibration_error(proba, np.arange(50) % 5)[0] == pytest.approx(0.0)
+
+
+def test_the_ece_noise_floor_is_what_chance_gives_a_calibrated_model():
+    rng = np.random.default_rng(3)
+    confidence = rng.uniform(0.3, 1.0, 64)
+    mean, p90 = ece_noise_floor(confidence)
+    assert 0.04 < mean < p90 < 0.25  # 64 samples: several points of ECE from chance alone
+    big_mean, _ = ece_noise_floor(rng.uniform(0.3, 1.0, 20000))
+    assert big_mean < 0.01

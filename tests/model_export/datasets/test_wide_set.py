@@ -3,6 +3,7 @@
 import numpy as np
 
 from model_export.datasets.wide_set import (
+    DRAW2_START,
     ITEM_SEED_BASE,
     config_of,
     dequantise,
@@ -28,6 +29,14 @@ def test_the_draws_cover_every_family_solver_and_rig_at_the_stated_rates():
     assert abs(share("rig", "second") - 0.4) < 0.04
     assert 0.1 < share("solver", "mass_spring") < 0.25
     assert abs(np.mean([d["max_frames"] is not None for d in draws]) - 0.3) < 0.04
+
+
+def test_the_second_draw_starts_at_its_index_and_is_half_rest_shapes():
+    first = [config_of(i) for i in range(DRAW2_START - 2000, DRAW2_START)]
+    second = [config_of(i) for i in range(DRAW2_START, DRAW2_START + 2000)]
+    assert {d["draw"] for d in first} == {1} and {d["draw"] for d in second} == {2}
+    assert abs(np.mean([d["family"] == "rest_shape" for d in second]) - 0.5) < 0.04
+    assert abs(np.mean([d["rig"] == "second" for d in second]) - 0.4) < 0.04
 
 
 def test_quantised_points_come_back_within_half_a_step_of_their_box():
