@@ -242,6 +242,22 @@ def wide_features(
     return np.concatenate([rows[path] for path, _, _ in loaded]), all_tags, prep
 
 
+def previous_stopping_rule(path: Path) -> dict[str, Any] | None:
+    """The stopping rule of the bundle about to be overwritten, when it stops on turn coverage
+    alone (no probability threshold, so no classifier's confidence is in it); else None, and
+    `model_export.evaluation.capture_faults` writes a new one."""
+    if not path.exists():
+        return None
+    manifest = json.loads(path.read_text())
+    rule = manifest.get("stopping_rule")
+    if not rule or float(rule.get("min_top_probability", 1.0)) > 0.0:
+        return None
+    commit = manifest.get("provenance", {}).get("git_commit", "unknown")
+    note = f" (kept from the bundle of commit {commit[:7]}, whose answers chose it)"
+    chosen = str(rule.get("chosen_on", ""))
+    return {**rule, "chosen_on": chosen if "kept from" in chosen else chosen + note}
+
+
 def add_wide_arguments(ap: argparse.ArgumentParser) -> None:
     """`--wide` and `--cache`, as every command over the wide set's cached features takes them."""
     ap.add_argument("--wide", type=Path, default=WIDE_ROOT)
@@ -312,7 +328,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "leave one family out; sigmoids fitted per class on each held-out group in turn)",
         },
     }
+    kept_rule = previous_stopping_rule(a.out / "bundle.json")
     write_bundle(a.out, encoder_path, estimator, prep, provenance, "default", GARMENT_CLASSES)
+    if kept_rule is not None:  # a rule of turn coverage only: it outlives the classifier
+        manifest = json.loads((a.out / "bundle.json").read_text())
+        manifest["stopping_rule"] = kept_rule
+        (a.out / "bundle.json").write_text(json.dumps(manifest, indent=2) + "\n")
     seconds = time.perf_counter() - started
     print(f"chosen: {chosen.name} (mean held-out {best_mean:.3f}); {seconds:.0f} s")
     for k, by_group in calibrations.items():

@@ -55,6 +55,9 @@ from service.bundle import Bundle, load_bundle
 from service.pipeline.classifier import GarmentClassifier
 from service.pipeline.descriptors import DESCRIPTORS, fpfh_descriptor
 
+# Eight hangings of each third-party mesh and grasp (128 captures a foreign source): at 64 the
+# ECE that chance alone gives a perfectly calibrated model is about 0.09.
+FULL = Sizes(foreign_seeds=8)
 REDUCED = Sizes(train_items_per_class=2, test_items_per_class=1, configs_per_item=1,
                 foreign_seeds=1, n_views=12)  # fmt: skip
 TEST_SOURCES = tuple(s for s in SOURCES if s != "train")
@@ -391,7 +394,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         default.manifest["files"]["encoder.onnx"] != paper.manifest["files"]["encoder.onnx"]
     ):
         raise SystemExit("the two bundles must share the encoder and the fusion settings")
-    sizes = REDUCED if a.reduced else Sizes()
+    sizes = REDUCED if a.reduced else FULL
     entries = build(cases(sizes, a.foreign), paper.preprocessing, a.cache, a.workers, a.foreign)
     wide = None
     if any(a.wide.glob("shard-*.npz")):

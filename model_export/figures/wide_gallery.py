@@ -3,8 +3,9 @@
     python -m model_export.figures.wide_gallery --root data/wide_set \
         --out reports/figures/wide_set_gallery.png
 
-One row per class, the first stored configurations of each family/solver/rig, fused clouds seen
-from the side (x-z, gripper at the top).
+One row per class, the first stored configurations of each family/solver/rig and draw (the
+second draw's rest shapes have dropped arms, wider stances, collars), fused clouds seen from the
+side (x-z, gripper at the top).
 """
 
 from __future__ import annotations
@@ -18,25 +19,23 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from model_export.datasets.wide_set import load_wide_set  # noqa: E402
+from model_export.datasets.wide_set import draw_of, load_wide_set  # noqa: E402
 from model_export.garments.hanging import GARMENT_CLASSES  # noqa: E402
 
-COLUMNS = 6
+COLUMNS = 8
 
 
 def render_gallery(root: Path, out: Path) -> Path:
     clouds, tags = load_wide_set(root)
     fig, axes = plt.subplots(len(GARMENT_CLASSES), COLUMNS, figsize=(1.9 * COLUMNS, 2.6 * 5))
     for r, cls in enumerate(GARMENT_CLASSES):
-        seen: set[tuple[str, str, str]] = set()
-        picks: list[int] = []
+        first: dict[tuple[str, str, str, int], int] = {}
         for j in np.flatnonzero(tags["label"] == cls):
-            kind = (str(tags["family"][j]), str(tags["solver"][j]), str(tags["rig"][j]))
-            if kind not in seen or len(picks) < COLUMNS - len(seen):
-                seen.add(kind)
-                picks.append(int(j))
-            if len(picks) == COLUMNS:
-                break
+            kind = (str(tags["rig"][j]), str(tags["family"][j]), str(tags["solver"][j]),
+                    draw_of(int(tags["index"][j])))  # fmt: skip
+            first.setdefault(kind, int(j))
+        # Every family, solver and draw on the product's rig first, then on the second rig.
+        picks = [first[k] for k in sorted(first, key=lambda k: (k[0] != "product", k))][:COLUMNS]
         for c, ax in enumerate(axes[r]):
             ax.set_xticks([])
             ax.set_yticks([])
@@ -46,7 +45,8 @@ def render_gallery(root: Path, out: Path) -> Path:
             p = clouds[k]
             ax.scatter(p[:, 0], p[:, 2], s=0.3, c=p[:, 1], cmap="coolwarm")
             ax.set_aspect("equal")
-            ax.set_title(f"{cls}: {tags['family'][k]}, {tags['solver'][k]}\n"
+            ax.set_title(f"{cls}: {tags['family'][k]}, {tags['solver'][k]}, "
+                         f"draw {draw_of(int(tags['index'][k]))}\n"
                          f"{tags['camera'][k]}, {tags['grasp'][k]} grasp", fontsize=6)  # fmt: skip
     fig.suptitle(f"Wide training set (synthetic): {len(clouds)} fused clouds stored", fontsize=9)
     fig.tight_layout()

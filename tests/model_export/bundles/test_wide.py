@@ -3,6 +3,8 @@ model never saw, folded into the logistic regression the service loads."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from model_export.bundles.wide import (
     fit_temperature,
     held_out_calibration,
     make_model,
+    previous_stopping_rule,
 )
 from service.pipeline.encoder import FEATURE_DIM
 
@@ -81,3 +84,14 @@ def test_the_ece_noise_floor_is_what_chance_gives_a_calibrated_model():
     assert 0.04 < mean < p90 < 0.25  # 64 samples: several points of ECE from chance alone
     big_mean, _ = ece_noise_floor(rng.uniform(0.3, 1.0, 20000))
     assert big_mean < 0.01
+
+
+def test_a_turn_coverage_stopping_rule_outlives_a_refit_and_a_confidence_rule_does_not(tmp_path):
+    path = tmp_path / "bundle.json"
+    assert previous_stopping_rule(path) is None
+    rule = {"min_turn_deg": 210.0, "min_top_probability": 0.0, "chosen_on": "own designs"}
+    path.write_text(json.dumps({"stopping_rule": rule, "provenance": {"git_commit": "abc1234ff"}}))
+    kept = previous_stopping_rule(path)
+    assert kept is not None and kept["min_turn_deg"] == 210.0 and "abc1234" in kept["chosen_on"]
+    path.write_text(json.dumps({"stopping_rule": {**rule, "min_top_probability": 0.8}}))
+    assert previous_stopping_rule(path) is None
