@@ -44,15 +44,22 @@ class NoveltyTemperature:
     def distance(self, x: np.ndarray) -> np.ndarray:
         """(S,) Mahalanobis distance per dimension of standardised features from the training
         mean, relative to the training median (1 is a typical training feature)."""
-        z = self.model[:-1].transform(np.asarray(x, dtype=np.float64)) - self.location
-        u = z @ self.whitening
+        return self._distance(self._standardised(x))
+
+    def _standardised(self, x: np.ndarray) -> np.ndarray:
+        return self.model[:-1].transform(np.asarray(x, dtype=np.float64))
+
+    def _distance(self, z: np.ndarray) -> np.ndarray:
+        u = (z - self.location) @ self.whitening
         return np.sqrt((u * u).sum(axis=1) / u.shape[1]) / self.d0
 
     def temperature(self, x: np.ndarray) -> np.ndarray:
         return temperature_of(self.distance(x), self.a, self.b)
 
     def decision_function(self, x: np.ndarray) -> np.ndarray:
-        return self.model.decision_function(x) / self.temperature(x)[:, None]
+        z = self._standardised(x)  # once, for the logits and the distance
+        t = temperature_of(self._distance(z), self.a, self.b)
+        return self.model[-1].decision_function(z) / t[:, None]
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         return softmax(self.decision_function(x))

@@ -41,9 +41,10 @@ def reduced(tmp_path_factory):
     real_svm, real_cnn = generalization.fit_svm, generalization.train_cnn
     real_wide = generalization.fit_recipe
 
-    def wide(x, labels, groups, recipe, calibration):
+    def wide(x, labels, groups, recipe, calibration, items=None):
         seen["wide_items"].append(len(labels))
-        return real_wide(x, labels, groups, recipe, calibration)
+        seen.setdefault("wide_item_names", []).append(set(map(str, items)))
+        return real_wide(x, labels, groups, recipe, calibration, items)
 
     def svm(features, labels, items, *args, **kwargs):
         seen["svm_items"].append(set(items.tolist()))
@@ -80,6 +81,8 @@ def test_no_capture_of_a_test_source_reaches_any_fit(reduced):
     wide = report["train"]["wide_configurations"]
     assert 0 < wide <= 100 * generalization.REDUCED_WIDE_SHARDS
     assert seen["wide_items"] == [wide] * len(generalization.WIDE_METHODS)
+    names = set().union(*seen["wide_item_names"])
+    assert names and all(n.startswith("wide-") for n in names)
 
 
 def test_the_wide_fit_refuses_anything_but_the_wide_set():
