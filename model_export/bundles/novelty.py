@@ -21,7 +21,7 @@ from scipy.optimize import minimize
 from sklearn.base import BaseEstimator
 from sklearn.covariance import LedoitWolf
 
-from service.pipeline.novelty import NoveltyTemperature, softmax, temperature_of
+from service.pipeline.novelty import NoveltyTemperature, temperature_of
 
 Split = tuple[np.ndarray, np.ndarray]
 ITEM_FOLDS = 5
@@ -96,7 +96,3 @@ def fit_novelty(
     model = make().fit(x, labels)
     location, whitening, d0 = distance_statistics(model, x)
     return NoveltyTemperature(model, location, whitening, d0, a, b)
-
-
-__all__ = ["distance_statistics", "fit_novelty", "fit_temperature_curve", "item_splits",
-           "softmax"]  # fmt: skip
