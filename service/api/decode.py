@@ -258,10 +258,12 @@ def capture_from_parts(
 ) -> Capture:
     """Decode and validate depth parts with their wire intrinsics and poses (a session's batch
     brings its poses, the session the rest)."""
-    depth_m = decode_depth(parts, DEPTH_UNITS[depth_unit])
+    unit = DEPTH_UNITS[depth_unit]
+    depth_m = decode_depth(parts, unit)
     return validate_capture(depth_m, intrinsics_from_wire(intrinsics),
                             _poses(T_world_camera, "T_world_camera"),
-                            _poses(T_world_gripper, "T_world_gripper"))  # fmt: skip
+                            _poses(T_world_gripper, "T_world_gripper"),
+                            from_millimetres=unit == "mm")  # fmt: skip
 
 
 MAX_CLOUD_POINTS = 2_000_000

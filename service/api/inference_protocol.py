@@ -127,7 +127,8 @@ def capture_of(tensors: dict[str, np.ndarray]) -> Capture:
     intrinsics = Intrinsics(fx=float(k[0]), fy=float(k[1]), cx=float(k[2]), cy=float(k[3]),
                             width=int(depth.shape[2]), height=int(depth.shape[1]))  # fmt: skip
     return validate_capture(depth_m, intrinsics, tensors["T_world_camera"],
-                            tensors["T_world_gripper"])  # fmt: skip
+                            tensors["T_world_gripper"],
+                            from_millimetres=depth.dtype == np.uint16)  # fmt: skip
 
 
 def _bytes_element(text: str) -> bytes:

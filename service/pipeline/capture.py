@@ -62,8 +62,11 @@ class Capture:
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
-    """Convert uint16 millimetres (REP 118 16UC1) to float32 metres, 0 staying invalid."""
-    return depth_mm.astype(np.float32) * np.float32(0.001)
+    """Convert uint16 millimetres (REP 118 16UC1) to float32 metres, 0 staying invalid.
+
+    One pass: each value is cast to float32 (exactly) and multiplied in float32, the same bits
+    as `depth_mm.astype(np.float32) * np.float32(0.001)` (tested on all 65,536 values)."""
+    return np.multiply(depth_mm, np.float32(0.001), dtype=np.float32)
 
 
 def check_rigid(T: np.ndarray, name: str) -> np.ndarray:
@@ -96,6 +99,7 @@ def validate_capture(
     intrinsics: Intrinsics,
     T_world_camera: np.ndarray,
     T_world_gripper: np.ndarray,
+    from_millimetres: bool = False,
 ) -> Capture:
     """Check shapes, counts, units and rigidity, and return a Capture.
 
@@ -105,6 +109,9 @@ def validate_capture(
     intrinsics : Intrinsics matching H and W.
     T_world_camera : (4, 4) for a fixed camera, or (N, 4, 4).
     T_world_gripper : (N, 4, 4).
+    from_millimetres : depth_m is `depth_mm_to_m` of uint16 millimetres, so every value is
+        finite and non-negative and only depths beyond MAX_DEPTH_M need looking for (one pass
+        instead of five; the same result).
     """
     depth_m = np.asarray(depth_m)
     if depth_m.ndim != 3:
@@ -143,8 +150,11 @@ def validate_capture(
         raise InvalidCapture(f"T_world_camera holds {T_c.shape[0]} poses for {n} depth frames.")
     if T_g.shape[0] != n:
         raise InvalidCapture(f"T_world_gripper holds {T_g.shape[0]} poses for {n} depth frames.")
-    valid = np.isfinite(depth_m) & (depth_m > 0) & (depth_m <= MAX_DEPTH_M)
-    depth_m = np.where(valid, depth_m, np.float32(0.0))
+    if not from_millimetres:
+        valid = np.isfinite(depth_m) & (depth_m > 0) & (depth_m <= MAX_DEPTH_M)
+        depth_m = np.where(valid, depth_m, np.float32(0.0))
+    elif float(depth_m.max()) > MAX_DEPTH_M:
+        depth_m = np.where(depth_m <= MAX_DEPTH_M, depth_m, np.float32(0.0))
     return Capture(
         depth_m=depth_m.astype(np.float32, copy=False),
         intrinsics=intrinsics,

@@ -22,8 +22,16 @@ from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_pose
 from service.pipeline.neighbours import knn_indices
 from service.pipeline.refine import RefineReport, RefineSettings, refine_poses
 from service.pipeline.sampling import sample_cloud
-from service.pipeline.segment import Crop, Region, segment_frame
-from service.pipeline.support import SupportSettings, cut_support, find_support_planes
+from service.pipeline.segment import Crop, PointTest, Region, segment_frame_tested
+from service.pipeline.support import (
+    Plane,
+    SupportSettings,
+    cut_support,
+    find_support_planes,
+    off_support,
+    pooled_frames,
+    search_support_planes,
+)
 
 if TYPE_CHECKING:
     from service.pipeline.classifier import GarmentClassifier
@@ -110,9 +118,27 @@ def fuse_capture(
     (M, 3) float32, metres, gravity-aligned gripper frame (origin at the gripper, z up).
     """
     timings = timings or Timings()
-    crops = segment_capture(capture, region or preprocessing.region, timings)
+    region = region or preprocessing.region
+    crops, planes = segment_and_cut(capture, region, preprocessing.support, floor_z_m, timings)
     return fuse_segmented(crops, capture.T_world_camera, capture.T_world_gripper, preprocessing,
-                          timings, floor_z_m, refine, refine_report)  # fmt: skip
+                          timings, floor_z_m, refine, refine_report, planes)  # fmt: skip
+
+
+def _segment_frames(
+    capture: Capture, region: Region, which: list[int], test: PointTest | None = None
+) -> list[tuple[Crop | None, bool]]:
+    """`segment.segment_frame_tested` of the frames `which`, in that order."""
+
+    def one(i: int) -> tuple[Crop | None, bool]:
+        return segment_frame_tested(capture.depth_m[i], capture.intrinsics,
+                                    capture.T_world_camera[i], capture.T_world_gripper[i],
+                                    region, test)  # fmt: skip
+
+    # Frames are independent until integration: both cores segment them (numpy releases the
+    # GIL in its array work), in order, each frame the same bits as alone.
+    if len(which) >= SEGMENT_IN_PARALLEL_FROM:
+        return list(_segment_pool().map(one, which))
+    return [one(i) for i in which]
 
 
 def segment_capture(
@@ -121,20 +147,78 @@ def segment_capture(
     """Each frame's crop of the region below the gripper (None where nothing is in it); every
     frame on its own, so a session can segment frames as they arrive."""
     t = time.perf_counter()
-    frames = zip(capture.depth_m, capture.T_world_camera, capture.T_world_gripper, strict=True)
-
-    def one(frame: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Crop | None:
-        return segment_frame(frame[0], capture.intrinsics, frame[1], frame[2], region)
-
-    # Frames are independent until integration: both cores segment them (numpy releases the
-    # GIL in its array work), in order, each frame the same bits as alone.
-    if capture.n_frames >= SEGMENT_IN_PARALLEL_FROM:
-        crops = list(_segment_pool().map(one, frames))
-    else:
-        crops = [one(f) for f in frames]
+    crops = [crop for crop, _ in _segment_frames(capture, region, list(range(capture.n_frames)))]
     if timings is not None:
         timings.stage("segment", t)
     return crops
+
+
+def segment_and_cut(
+    capture: Capture,
+    region: Region,
+    support: SupportSettings,
+    floor_z_m: float | None = None,
+    timings: Timings | None = None,
+) -> tuple[list[Crop | None], list[Plane]]:
+    """Every frame's crop with the support planes cut away, and the planes: the same bits as
+    `segment_capture`, `find_support_planes` over its crops and `cut_support` of each (the
+    reference path, which sessions take and `fuse_segmented` runs when given no planes).
+
+    Faster: the planes are searched for on the crops of the frames the search pools, segmented
+    first, and every other frame is segmented and cut in one pass, so the floor's and the
+    wall's pixels are never gathered. That holds the reference's bits while every frame keeps a
+    pixel in the region (the pooled frames and the wrist axis are then those of all frames);
+    when one does not, the reference path runs instead.
+    """
+    t = time.perf_counter()
+    n = capture.n_frames
+    margin = support.margin_m
+    seconds_segment = seconds_support = 0.0
+    picks: list[int] = []
+    first: list[tuple[Crop | None, bool]] = []
+    planes: list[Plane] | None = None
+    if support.enabled:
+        picks = pooled_frames(n, support)
+        first = _segment_frames(capture, region, picks)
+        seconds_segment = time.perf_counter() - t
+        if all(in_region for _, in_region in first):
+            t_search = time.perf_counter()
+            origins_xy = np.ascontiguousarray(capture.T_world_gripper[:, :2, 3])
+            planes = search_support_planes([c for c, _ in first if c is not None], origins_xy,
+                                           floor_z_m, support)  # fmt: skip
+            seconds_support = time.perf_counter() - t_search
+    else:
+        planes = search_support_planes([], np.zeros((0, 2)), floor_z_m, support)
+    crops: list[Crop | None] | None = None
+    if planes is not None:
+        found = planes
+
+        def test(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarray) -> np.ndarray:
+            return off_support(dx, dy, dz, origin, found, margin)
+
+        t_rest = time.perf_counter()
+        pooled = set(picks)
+        rest = [i for i in range(n) if i not in pooled]
+        tested = dict(zip(rest, _segment_frames(capture, region, rest, test if found else None),
+                          strict=True))  # fmt: skip
+        for i, (crop, _) in zip(picks, first, strict=True):
+            tested[i] = (cut_support(crop, found, margin), True)
+        if all(in_region for _, in_region in tested.values()) or not support.enabled:
+            crops = [tested[i][0] for i in range(n)]
+        seconds_segment += time.perf_counter() - t_rest
+    if crops is None or planes is None:
+        # A frame kept nothing in the region: the pooled frames differ, take the reference path.
+        t_ref = time.perf_counter()
+        reference = segment_capture(capture, region)
+        seconds_segment += time.perf_counter() - t_ref
+        t_search = time.perf_counter()
+        planes = find_support_planes(reference, floor_z_m, support)
+        crops = [cut_support(c, planes, margin) for c in reference]
+        seconds_support += time.perf_counter() - t_search
+    if timings is not None:
+        timings.ms["segment"] = round(seconds_segment * 1000.0, 3)
+        timings.ms["support"] = round(seconds_support * 1000.0, 3)
+    return crops, planes
 
 
 def fuse_segmented(
@@ -146,19 +230,22 @@ def fuse_segmented(
     floor_z_m: float | None = None,
     refine: RefineSettings | None = None,
     refine_report: RefineReport | None = None,
+    planes: list[Plane] | None = None,
 ) -> np.ndarray:
     """Support planes found over all the crops and cut away, then the crops fused: the second
-    half of `fuse_capture`, shared with the session route (`pipeline.session`)."""
+    half of `fuse_capture`, shared with the session route (`pipeline.session`). Given the
+    `planes`, the crops have been cut already (`segment_and_cut`)."""
     timings = timings or Timings()
     t = time.perf_counter()
-    planes = find_support_planes(crops, floor_z_m, preprocessing.support)
-    crops = [cut_support(c, planes, preprocessing.support.margin_m) for c in crops]
+    if planes is None:
+        planes = find_support_planes(crops, floor_z_m, preprocessing.support)
+        crops = [cut_support(c, planes, preprocessing.support.margin_m) for c in crops]
+        t = timings.stage("support", t)
     if all(c is None for c in crops):
         raise EmptyRegion(
             "no valid depth pixel lies inside the region below the gripper (or all of them lie "
             "on the floor, a table or a wall); check the poses, the depth unit and the region."
         )
-    t = timings.stage("support", t)
     T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
     if refine is not None:
         T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report)

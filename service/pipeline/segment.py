@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,11 @@ MAX_TOP_M = 0.5
 # Below this share of the crop in depth range, the in-range pixels are gathered before the
 # region test; above it the test runs on the whole crop. Both compute the same numbers.
 GATHER_BELOW = 0.5
+
+# A further test of a frame's points: (dx, dy, dz) float32 metres about the gripper, and the
+# gripper's (3,) float64 world position -> bool mask of those to keep (the support planes' cut,
+# `support.off_support`).
+PointTest = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -125,10 +131,25 @@ def segment_frame(
     -------
     Crop, or None when no valid pixel falls in the region.
     """
+    return segment_frame_tested(depth_m, intrinsics, T_world_camera, T_world_gripper, region)[0]
+
+
+def segment_frame_tested(
+    depth_m: np.ndarray,
+    intrinsics: Intrinsics,
+    T_world_camera: np.ndarray,
+    T_world_gripper: np.ndarray,
+    region: Region,
+    test: PointTest | None = None,
+) -> tuple[Crop | None, bool]:
+    """`segment_frame` with a further test of the region's points (the support planes' cut)
+    inside the same pass: the crop holds the pixels that pass both, the same bits as applying
+    the test to `segment_frame`'s crop afterwards. Also says whether any valid pixel fell in
+    the region before the test (whether `segment_frame` would have kept a crop)."""
     p_gripper = T_world_gripper[:3, 3]
     box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
     if box is None:
-        return None
+        return None, False
     u0, v0, u1, v1, z_near, z_far = box
     crop = depth_m[v0:v1, u0:u1]
     # Relative to the gripper, in float32 (metre-scale offsets lose nothing that matters): a
@@ -158,15 +179,19 @@ def segment_frame(
         & (dz >= f32(-region.bottom_m))
         & ((radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2))
     )
+    if not gathered:
+        keep &= in_range
+    in_region = bool(keep.any())
+    if test is not None and in_region:
+        keep &= test(dx, dy, dz, p_gripper.astype(np.float64))
     if gathered:
         rows, cols = vv[keep], uu[keep]
         points = np.stack([dx[keep], dy[keep], dz[keep]], axis=1)
     else:
-        keep &= in_range
         rows, cols = np.nonzero(keep)
         points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
     if rows.size == 0:
-        return None
+        return None, in_region
     masked = np.zeros_like(crop, dtype=np.float32)
     masked[rows, cols] = crop[rows, cols]
     crop_intr = Intrinsics(
@@ -177,7 +202,7 @@ def segment_frame(
         width=u1 - u0,
         height=v1 - v0,
     )
-    return Crop(
+    crop_out = Crop(
         depth_m=masked,
         intrinsics=crop_intr,
         n_valid=int(rows.size),
@@ -186,3 +211,4 @@ def segment_frame(
         points_m=points,
         origin_m=p_gripper.astype(np.float64),
     )
+    return crop_out, True

@@ -61,13 +61,20 @@ def _thickness(residual_m: np.ndarray, s: SupportSettings) -> float:
     return float(s.thickness_sigmas * 1.4826 * mad)
 
 
-def _pooled_points(crops: list[Crop | None], s: SupportSettings) -> np.ndarray:
-    """(P, 3) float64 world points of up to `s.frames` evenly spaced crops, at most max_points."""
-    present = [c for c in crops if c is not None]
-    if not present:
+def pooled_frames(n_present: int, s: SupportSettings) -> list[int]:
+    """Which of `n_present` segmented crops (those that kept a pixel, in order) the search pools:
+    up to `s.frames` evenly spaced."""
+    if n_present == 0:
+        return []
+    picks = np.linspace(0, n_present - 1, min(s.frames, n_present)).astype(int)
+    return [int(i) for i in np.unique(picks)]
+
+
+def _pooled_points(pooled: list[Crop], s: SupportSettings) -> np.ndarray:
+    """(P, 3) float64 world points of the pooled crops, at most max_points."""
+    if not pooled:
         return np.zeros((0, 3))
-    picks = np.unique(np.linspace(0, len(present) - 1, min(s.frames, len(present))).astype(int))
-    points = np.concatenate([present[i].points_m + present[i].origin_m for i in picks])
+    points = np.concatenate([c.points_m + c.origin_m for c in pooled])
     if len(points) > s.max_points:
         rng = np.random.default_rng(s.seed)
         points = points[np.sort(rng.choice(len(points), s.max_points, replace=False))]
@@ -148,32 +155,67 @@ def find_support_planes(
     crops : the segmented frames (None where a frame kept nothing).
     floor_z_m : the floor's height in the world frame when the client knows it, else None.
     """
+    present = [c for c in crops if c is not None]
+    pooled = [present[i] for i in pooled_frames(len(present), settings)]
+    origins_xy = np.array([c.origin_m[:2] for c in present]).reshape(-1, 2)
+    return search_support_planes(pooled, origins_xy, floor_z_m, settings)
+
+
+def search_support_planes(
+    pooled: list[Crop], origins_xy: np.ndarray, floor_z_m: float | None, settings: SupportSettings
+) -> list[Plane]:
+    """`find_support_planes` given its inputs: the crops it pools (`pooled_frames` of those that
+    kept a pixel) and the (n, 2) float64 gripper positions of every crop that kept a pixel,
+    whose mean is the wrist axis."""
     planes = [] if floor_z_m is None else [Plane((0.0, 0.0, 1.0), float(floor_z_m), "floor")]
     if not settings.enabled:
         return planes
-    points = _pooled_points(crops, settings)
+    points = _pooled_points(pooled, settings)
     if len(points) < 100:
         return planes
     found = _horizontal_planes(points, settings)
     if floor_z_m is not None:
         found = [replace(p, kind="horizontal") for p in found]
-    axis_xy = np.mean([c.origin_m[:2] for c in crops if c is not None], axis=0)
+    axis_xy = np.mean(origins_xy, axis=0)
     return planes + found + _vertical_planes(points, axis_xy, settings)
+
+
+def off_support(
+    dx: np.ndarray,
+    dy: np.ndarray,
+    dz: np.ndarray,
+    origin_m: np.ndarray,
+    planes: list[Plane],
+    margin_m: float,
+) -> np.ndarray:
+    """Which points lie off every plane: farther than margin_m (or the plane's noise band) from
+    it, and on the garment's side of a floor or a wall.
+
+    dx, dy, dz : float32 arrays of one shape, metres, world axes, relative to `origin_m` (the
+    gripper, (3,) float64 world). The heights are float32 sums in a fixed order, so segmentation
+    (`segment.segment_frame`, whole crops) and `cut_support` (gathered points) test every pixel
+    with the same bits.
+    """
+    f32 = np.float32
+    keep = np.ones(np.shape(dx), dtype=bool)
+    for plane in planes:
+        n = np.asarray(plane.normal, dtype=np.float64)
+        shift = f32(float(n @ origin_m) - plane.offset)
+        height = (f32(n[0]) * dx + f32(n[1]) * dy) + (f32(n[2]) * dz + shift)
+        band = f32(max(margin_m, plane.thickness_m))
+        if plane.kind == "horizontal":
+            keep &= np.abs(height) > band
+        else:
+            keep &= height > band
+    return keep
 
 
 def cut_support(crop: Crop | None, planes: list[Plane], margin_m: float) -> Crop | None:
     """The crop without the pixels on (within margin_m) or behind any of the planes."""
     if crop is None or not planes:
         return crop
-    world = crop.points_m + crop.origin_m
-    keep = np.ones(len(world), dtype=bool)
-    for plane in planes:
-        height = world @ np.asarray(plane.normal) - plane.offset
-        band = max(margin_m, plane.thickness_m)
-        if plane.kind == "horizontal":
-            keep &= np.abs(height) > band
-        else:
-            keep &= height > band
+    p = crop.points_m
+    keep = off_support(p[:, 0], p[:, 1], p[:, 2], crop.origin_m, planes, margin_m)
     if keep.all():
         return crop
     if not keep.any():

@@ -74,3 +74,24 @@ def test_depths_beyond_any_sensors_range_are_invalid_pixels():
     d[0, 0, :3] = (3e38, 25.0, 19.0)
     cap = validate_capture(d, INTR, np.eye(4), _poses(1))
     assert cap.depth_m[0, 0, :3].tolist() == [0.0, 0.0, 19.0]
+
+
+def test_millimetres_convert_in_one_pass_to_the_same_bits_as_cast_then_multiply():
+    from service.pipeline.capture import depth_mm_to_m
+
+    every = np.arange(65536, dtype=np.uint16).reshape(1, 256, 256)
+    reference = every.astype(np.float32) * np.float32(0.001)
+    assert np.array_equal(depth_mm_to_m(every).view(np.uint32), reference.view(np.uint32))
+
+
+@pytest.mark.parametrize("farthest_mm", [19_000, 20_000, 20_001, 65_535])
+def test_validating_millimetre_depth_takes_one_pass_and_gives_the_full_checks_result(farthest_mm):
+    from service.pipeline.capture import depth_mm_to_m
+
+    intr = Intrinsics(fx=100.0, fy=100.0, cx=128.0, cy=128.0, width=256, height=256)
+    mm = (np.arange(65536).reshape(1, 256, 256) % (farthest_mm + 1)).astype(np.uint16)
+    metres = depth_mm_to_m(mm)
+    full = validate_capture(metres, intr, np.eye(4), _poses(1)).depth_m
+    fast = validate_capture(metres, intr, np.eye(4), _poses(1), from_millimetres=True).depth_m
+    assert np.array_equal(full.view(np.uint32), fast.view(np.uint32))
+    assert bool((metres > 20.0).any()) == bool((full != metres).any())  # some were cut, or none

@@ -11,7 +11,15 @@ from model_export.sensor.render import render_capture
 from model_export.sensor.rig import SensorRig
 from model_export.sensor.scene import SceneLayout
 from service.bundle import load_bundle
-from service.pipeline.flow import Preprocessing, classify_cloud, fuse_capture
+from service.pipeline.flow import (
+    Preprocessing,
+    classify_cloud,
+    fuse_capture,
+    fuse_segmented,
+    segment_and_cut,
+    segment_capture,
+)
+from service.pipeline.support import cut_support, find_support_planes
 from tests.conftest import DEFAULT_BUNDLE
 
 PREP = Preprocessing()
@@ -74,3 +82,48 @@ def test_a_flat_hanging_garment_is_not_taken_for_a_support(class_name, grasp):
     hung = hang_garment(make_item(class_name, 11), grasp, 0)
     capture = _capture((hung.vertices_gripper_m, hung.faces), 1.95, 1.6, 2.0)
     np.testing.assert_array_equal(fuse_capture(capture, PREP), fuse_capture(capture, NO_SUPPORT))
+
+
+def _reference_crops(capture, prep, floor_z_m=None):
+    crops = segment_capture(capture, prep.region)
+    planes = find_support_planes(crops, floor_z_m, prep.support)
+    return [cut_support(c, planes, prep.support.margin_m) for c in crops], planes
+
+
+def _assert_same_crops(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert (x is None) == (y is None)
+        if x is not None:
+            for name in ("depth_m", "rows", "cols", "points_m", "origin_m"):
+                assert np.array_equal(getattr(x, name), getattr(y, name)), name
+            assert x.n_valid == y.n_valid and x.intrinsics == y.intrinsics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("prep", "floor_z_m", "empty_frame"),
+    [(PREP, None, None), (PREP, 0.0, None), (NO_SUPPORT, 0.0, None), (PREP, None, 4),
+     (PREP, None, 3)],
+    ids=["floor-and-wall-found", "floor-sent-and-searched", "floor-sent-only",
+         "an-unpooled-frame-empty", "a-pooled-frame-empty"],
+)  # fmt: skip
+def test_cutting_supports_while_segmenting_gives_the_reference_paths_bits(
+    tshirt, prep, floor_z_m, empty_frame
+):
+    # Floor and wall inside the region. The search pools frames 0, 3, 6, 10, 13 and 17 of 18:
+    # with a frame that sees nothing, the pooled frames differ and the reference path is taken.
+    capture = _capture(tshirt, 1.1, 1.6, 2.2, wall_m=0.35)
+    if empty_frame is not None:
+        capture.depth_m[empty_frame] = 0.0
+    reference, ref_planes = _reference_crops(capture, prep, floor_z_m)
+    crops, planes = segment_and_cut(capture, prep.region, prep.support, floor_z_m)
+    assert planes == ref_planes
+    kinds = {p.kind for p in planes}
+    assert "floor" in kinds and ("vertical" in kinds) == prep.support.enabled
+    _assert_same_crops(crops, reference)
+    assert sum(c is None for c in crops) == int(empty_frame is not None)
+    fast = fuse_capture(capture, prep, floor_z_m=floor_z_m)
+    slow = fuse_segmented(reference, capture.T_world_camera, capture.T_world_gripper, prep,
+                          planes=ref_planes)  # fmt: skip
+    np.testing.assert_array_equal(fast, slow)
