@@ -1,0 +1,34 @@
+"""More pretraining judged on held-out families, on two shards: the shipped encoder and a
+checkpoint exported and scored alike."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+
+from model_export.evaluation.pretraining_budget import RECIPES, main
+
+CHECKPOINT = Path("checkpoints/garments_only.pt")
+
+
+def test_the_shipped_encoder_and_a_checkpoint_are_scored_on_every_held_out_group(tmp_path):
+    out = tmp_path / "budget.json"
+    report = main(["--checkpoint", str(CHECKPOINT), "--shards", "2", "--cache", str(tmp_path),
+                   "--work", str(tmp_path / "work"), "--out", str(out)])  # fmt: skip
+    shipped, other = report["encoders"]
+    assert shipped["samples_seen"] == 100_608
+    state = torch.load(CHECKPOINT, weights_only=False, map_location="cpu")["state"]
+    assert other["samples_seen"] == state["samples_seen"]
+    assert (tmp_path / "work" / "encoder-0" / "encoder.onnx").exists()
+    for row in report["encoders"]:
+        assert set(row["recipes"]) == set(RECIPES)
+        for scored in row["recipes"].values():
+            accuracies = list(scored["held_out"].values())
+            assert accuracies and all(0.0 <= x <= 1.0 for x in accuracies)
+            assert min(accuracies) <= scored["mean"] <= max(accuracies)
+    # Two different networks: their features, and so some held-out accuracy, differ.
+    assert shipped["recipes"] != other["recipes"]
+    assert json.loads(out.read_text()) == report
+    assert "| 100,608 |" in out.with_suffix(".md").read_text()
