@@ -21,6 +21,7 @@ from scipy.optimize import minimize
 from sklearn.base import BaseEstimator
 from sklearn.covariance import LedoitWolf
 
+from model_export.bundles.scoring import softmax_nll
 from service.pipeline.novelty import NoveltyTemperature, temperature_of
 
 Split = tuple[np.ndarray, np.ndarray]
@@ -56,11 +57,7 @@ def fit_temperature_curve(logits: np.ndarray, distance: np.ndarray, truth: np.nd
     """(a, b) minimising the NLL of softmax(logits / (exp(a) * distance ** b)), b in [0, 4]."""
 
     def nll(p: np.ndarray) -> float:
-        t = temperature_of(distance, p[0], p[1])
-        z = logits / t[:, None]
-        z = z - z.max(axis=1, keepdims=True)
-        log_p = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-        return float(-log_p[np.arange(len(truth)), truth].mean())
+        return softmax_nll(logits, truth, temperature_of(distance, p[0], p[1]))
 
     best = minimize(nll, np.array([0.0, 0.5]), method="L-BFGS-B",
                     bounds=[(-3.0, 3.0), (0.0, B_MAX)])  # fmt: skip

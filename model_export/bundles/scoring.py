@@ -47,3 +47,15 @@ def ece_noise_floor(
     right = np.random.default_rng(seed).random((draws, len(confidence))) < confidence
     ece = np.abs((right - confidence) @ onehot).sum(axis=1) / len(confidence)
     return float(ece.mean()), float(np.quantile(ece, 0.9))
+
+
+def softmax_nll(logits: np.ndarray, truth: np.ndarray, temperature: np.ndarray | float) -> float:
+    """Mean negative log-likelihood of the true class under softmax(logits / temperature).
+
+    logits : (n, k); truth : (n,) class indices; temperature : a scalar, or (n,) per row.
+    """
+    t = np.asarray(temperature, dtype=np.float64)
+    z = logits / (t[:, None] if t.ndim else t)
+    z = z - z.max(axis=1, keepdims=True)
+    log_p = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+    return float(-log_p[np.arange(len(truth)), truth].mean())

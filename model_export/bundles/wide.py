@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from model_export.bundles.features import parallel_features
 from model_export.bundles.novelty import fit_novelty, item_splits
-from model_export.bundles.scoring import expected_calibration_error
+from model_export.bundles.scoring import expected_calibration_error, softmax_nll
 from model_export.bundles.svm import linear_svm
 from model_export.bundles.write import write_bundle
 from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
@@ -155,10 +155,7 @@ def fit_temperature(logits: np.ndarray, truth: np.ndarray) -> float:
     """The temperature T that minimises the negative log-likelihood of softmax(logits / T)."""
 
     def nll(log_t: float) -> float:
-        z = logits / np.exp(log_t)
-        z = z - z.max(axis=1, keepdims=True)
-        log_p = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-        return float(-log_p[np.arange(len(truth)), truth].mean())
+        return softmax_nll(logits, truth, float(np.exp(log_t)))
 
     lo, hi = np.log(TEMPERATURE_BOUNDS)
     return float(np.exp(minimize_scalar(nll, bounds=(lo, hi), method="bounded").x))
