@@ -43,9 +43,9 @@ class DepthPart:
     data: bytes
 
 
-def _check_npy_header(data: bytes, what: str) -> None:
+def _check_npy_header(data: bytes, what: str) -> tuple[tuple[int, ...], bool, np.dtype, int]:
     """Refuse an .npy whose header promises more bytes than the part holds, before any array
-    of that size is allocated."""
+    of that size is allocated; else its (shape, Fortran order, dtype, data offset)."""
     buf = io.BytesIO(data)
     try:
         version = np.lib.format.read_magic(buf)
@@ -54,7 +54,7 @@ def _check_npy_header(data: bytes, what: str) -> None:
             if version == (1, 0)
             else np.lib.format.read_array_header_2_0
         )
-        shape, _, dtype = read(buf)
+        shape, fortran_order, dtype = read(buf)
     except (ValueError, OSError, EOFError, SyntaxError, TypeError, tokenize.TokenError) as exc:
         raise InvalidCapture(f"the {what} has no readable .npy header: {exc}") from exc
     if dtype.hasobject:
@@ -65,14 +65,19 @@ def _check_npy_header(data: bytes, what: str) -> None:
             f"the {what}'s header claims shape {tuple(shape)} ({claimed} bytes) but the part "
             f"holds {len(data) - buf.tell()} bytes of data."
         )
+    return tuple(int(n) for n in shape), bool(fortran_order), dtype, buf.tell()
 
 
 def _load_npy(data: bytes, what: str = ".npy depth part") -> np.ndarray:
-    _check_npy_header(data, what)
+    """The array, read in place from the part's bytes (no copy; read-only): what `np.load`
+    gives, without a second copy of a stack of tens of megabytes."""
+    shape, fortran_order, dtype, offset = _check_npy_header(data, what)
+    count = int(np.prod(shape, dtype=np.int64))
     try:
-        return np.load(io.BytesIO(data), allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
+        flat = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+    except ValueError as exc:
         raise InvalidCapture(f"the {what} could not be read: {exc}") from exc
+    return flat.reshape(shape[::-1]).T if fortran_order else flat.reshape(shape)
 
 
 _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib.error,

@@ -11,7 +11,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from service.api.decode import DepthPart, capture_from_wire, decode_depth, decode_points, parse_meta
+from service.api.decode import (
+    DepthPart,
+    _load_npy,
+    capture_from_wire,
+    decode_depth,
+    decode_points,
+    parse_meta,
+)
 from service.errors import ServiceError
 from tests.conftest import SAMPLE_CAPTURE
 
@@ -134,3 +141,20 @@ def test_mutated_meta_json_gives_a_service_error_or_a_capture():
             assert capture.depth_m.shape == depth.shape
 
     check()
+
+
+@pytest.mark.parametrize(
+    "arr",
+    [
+        np.arange(60, dtype=np.uint16).reshape(3, 4, 5),
+        np.asfortranarray(np.arange(60, dtype=np.float32).reshape(3, 4, 5)),
+        np.arange(20, dtype=">f4").reshape(4, 5),
+        np.zeros((0, 4, 5), np.uint16),
+    ],
+    ids=["uint16", "fortran-order", "big-endian", "no-frame"],
+)
+def test_an_npy_part_is_read_in_place_as_np_load_reads_it(arr):
+    data = _npy(arr) + b"trailing bytes are ignored, as np.load ignores them"
+    read, loaded = _load_npy(data), np.load(io.BytesIO(data))
+    assert read.dtype == loaded.dtype and read.shape == loaded.shape
+    np.testing.assert_array_equal(read, loaded)
