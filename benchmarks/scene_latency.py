@@ -47,9 +47,10 @@ from model_export.sensor.rig import SensorRig
 from model_export.sensor.scene import SceneLayout
 from service.bundle import load_bundle
 from service.pipeline.capture import Capture
-from service.pipeline.flow import fuse_capture
+from service.pipeline.flow import Preprocessing, fuse_capture, segment_and_cut, segment_capture
 from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
 from service.pipeline.segment import Crop
+from service.pipeline.support import cut_support, find_support_planes
 
 REPO = Path(__file__).resolve().parent.parent
 VIEWS = (36, 90)
@@ -101,6 +102,30 @@ def naive_points(capture: Capture, config: FusionConfig) -> np.ndarray:
     big = FusionConfig(voxel_size_m=config.voxel_size_m, sdf_trunc_m=config.sdf_trunc_m,
                        block_count=200_000)  # fmt: skip
     return fuse_crops(crops, T_G_camera, big)
+
+
+def segment_paths_ms(capture: Capture, prep: Preprocessing, repeats: int = 7) -> tuple:
+    """Median ms of segmenting with the support planes cut in the same pass (`fuse_capture`'s
+    path) and of the reference path (segment every frame, then search and cut), interleaved in
+    one process so the machine's drift falls on both; the crops are checked to be the same."""
+    fast, slow = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        crops, planes = segment_and_cut(capture, prep.region, prep.support)
+        fast.append((time.perf_counter() - t) * 1000)
+        t = time.perf_counter()
+        segmented = segment_capture(capture, prep.region)
+        found = find_support_planes(segmented, None, prep.support)
+        cut = [cut_support(c, found, prep.support.margin_m) for c in segmented]
+        slow.append((time.perf_counter() - t) * 1000)
+    same = planes == found and all(
+        (a is None and b is None)
+        or (a is not None and b is not None and np.array_equal(a.points_m, b.points_m))
+        for a, b in zip(crops, cut, strict=True)
+    )
+    if not same:
+        raise AssertionError("the one-pass segmentation and the reference path differ")
+    return round(float(np.median(fast)), 1), round(float(np.median(slow)), 1)
 
 
 def _pct(values: list[float]) -> dict[str, float]:
@@ -160,7 +185,10 @@ def main() -> None:
             t = time.perf_counter()
             whole = naive_points(cap, bundle.preprocessing.fusion)
             naive.append((time.perf_counter() - t) * 1000)
+        one_pass, reference = segment_paths_ms(cap, bundle.preprocessing)
         report["captures"][f"{n} views"] = {
+            "segment_support_one_pass_ms": one_pass,
+            "segment_support_reference_ms": reference,
             "frames": n, "size": f"{cap.intrinsics.width}x{cap.intrinsics.height}",
             "naive_ms": round(float(np.median(naive)), 1),
             "ours_ms": round(float(np.median(ours)), 1),
@@ -239,7 +267,17 @@ def markdown(r: dict) -> str:
                      + " |")  # fmt: skip
     lines += ["", "The naive path integrates every frame whole into the same TSDF (the room "
               "fused too), in the same process; ours segments the region below the gripper, cuts "
-              "the support planes and fuses the crops.", ""]  # fmt: skip
+              "the support planes and fuses the crops.", "",
+              "Segmentation and the support cut, in process, interleaved (median ms; the same "
+              "crops): the planes searched for on the pooled frames first and cut in the same "
+              "pass as the region test (the service's path), against segmenting every frame, "
+              "then searching and cutting (the reference path, which sessions take):", "",
+              "| capture | one pass | reference | ratio |", "|---|---|---|---|"]  # fmt: skip
+    for name, c in r["captures"].items():
+        if "segment_support_one_pass_ms" in c:
+            fast, slow = c["segment_support_one_pass_ms"], c["segment_support_reference_ms"]
+            lines.append(f"| {name} | {fast} | {slow} | {slow / fast:.2f}x |")
+    lines.append("")
     return "\n".join(lines)
 
 

@@ -179,19 +179,20 @@ def segment_frame_tested(
         & (dz >= f32(-region.bottom_m))
         & ((radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2))
     )
-    if not gathered:
-        keep &= in_range
-    in_region = bool(keep.any())
-    if test is not None and in_region:
-        keep &= test(dx, dy, dz, p_gripper.astype(np.float64))
     if gathered:
         rows, cols = vv[keep], uu[keep]
-        points = np.stack([dx[keep], dy[keep], dz[keep]], axis=1)
+        kept = [dx[keep], dy[keep], dz[keep]]
     else:
-        rows, cols = np.nonzero(keep)
-        points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
+        rows, cols = np.nonzero(keep & in_range)
+        kept = [dx[rows, cols], dy[rows, cols], dz[rows, cols]]
+    in_region = rows.size > 0
+    if test is not None and in_region:
+        # On the region's points only (elementwise: the same bits as on the whole crop).
+        passed = test(kept[0], kept[1], kept[2], p_gripper.astype(np.float64))
+        rows, cols, kept = rows[passed], cols[passed], [k[passed] for k in kept]
     if rows.size == 0:
         return None, in_region
+    points = np.stack(kept, axis=1)
     masked = np.zeros_like(crop, dtype=np.float32)
     masked[rows, cols] = crop[rows, cols]
     crop_intr = Intrinsics(
