@@ -99,6 +99,7 @@ def main() -> None:
         "classes": corpus["n_classes"],
         "train_shapes": corpus["n_train"],
         "val_shapes": corpus["n_val"],
+        "checkpoint": str(args.pretrained),
         "samples_seen": state["samples_seen"],
         "epochs_completed": state["epoch"],
         "train_seconds": round(state["seconds"], 1),
@@ -158,7 +159,9 @@ rotation about the vertical axis every epoch) with the service's own sampling, n
 and k-NN code, on 2 CPU cores shared with other jobs: **{s["samples_seen"]:,} training clouds
 seen ({s["epochs_completed"]} full epochs, {s["train_seconds"] / 60:.0f} min)**, against the
 paper's 100 epochs on a GPU. Validation accuracy of the exported checkpoint:
-**{s["val_accuracy"]:.3f}** (paper, on ShapeNet: 0.75).
+**{s["val_accuracy"]:.3f}** (paper, on ShapeNet: 0.75). This report describes the training
+checkpoint `{s.get("checkpoint", "?")}`; a bundle's encoder is the one its `bundle.json` names
+(`provenance.encoder.samples_seen`), which may be an earlier point of the same run.
 
 ![training curve](figures/training_curve.png)
 
