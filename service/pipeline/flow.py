@@ -165,10 +165,11 @@ def segment_and_cut(
     reference path, which sessions take and `fuse_segmented` runs when given no planes).
 
     Faster: the planes are searched for on the crops of the frames the search pools, segmented
-    first, and every other frame is segmented and cut in one pass, so the floor's and the
-    wall's pixels are never gathered. That holds the reference's bits while every frame keeps a
-    pixel in the region (the pooled frames and the wrist axis are then those of all frames);
-    when one does not, the reference path runs instead.
+    first, and every other frame's region points are cut before its crop is built, so no crop
+    holding the floor and the wall is built and then rebuilt without them. That holds the
+    reference's bits while every frame keeps a pixel in the region (the pooled frames and the
+    wrist axis are then those of all frames); when one does not, the reference path runs
+    instead.
     """
     t = time.perf_counter()
     n = capture.n_frames

@@ -143,9 +143,10 @@ def segment_frame_tested(
     test: PointTest | None = None,
 ) -> tuple[Crop | None, bool]:
     """`segment_frame` with a further test of the region's points (the support planes' cut)
-    inside the same pass: the crop holds the pixels that pass both, the same bits as applying
-    the test to `segment_frame`'s crop afterwards. Also says whether any valid pixel fell in
-    the region before the test (whether `segment_frame` would have kept a crop)."""
+    in the same call, before the crop is built: the crop holds the pixels that pass both, the
+    same bits as applying the test to `segment_frame`'s crop afterwards. Also says whether any
+    valid pixel fell in the region before the test (whether `segment_frame` would have kept a
+    crop)."""
     p_gripper = T_world_gripper[:3, 3]
     box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
     if box is None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from model_export.evaluation.pretraining_budget import RECIPES, main
@@ -13,14 +14,27 @@ from model_export.evaluation.pretraining_budget import RECIPES, main
 CHECKPOINT = Path("checkpoints/garments_only.pt")
 
 
+def _tiny_corpus(path: Path, n_classes: int) -> Path:
+    """A stand-in for the shape corpus (built, not committed): random shapes, a few of them
+    validation, enough for the checkpoint's validation accuracy to be computed."""
+    rng = np.random.default_rng(0)
+    np.savez(path, points=rng.normal(size=(12, 2048, 3)).astype(np.float32),
+             labels=np.arange(12) % n_classes, is_val=np.arange(12) >= 6,
+             class_names=np.array([f"c{i}" for i in range(n_classes)]))  # fmt: skip
+    return path
+
+
 def test_the_shipped_encoder_and_a_checkpoint_are_scored_on_every_held_out_group(tmp_path):
     out = tmp_path / "budget.json"
+    state = torch.load(CHECKPOINT, weights_only=False, map_location="cpu")
+    corpus = _tiny_corpus(tmp_path / "corpus.npz", len(state["class_names"]))
     report = main(["--checkpoint", str(CHECKPOINT), "--shards", "2", "--cache", str(tmp_path),
-                   "--work", str(tmp_path / "work"), "--out", str(out)])  # fmt: skip
+                   "--corpus", str(corpus), "--work", str(tmp_path / "work"),
+                   "--out", str(out)])  # fmt: skip
     shipped, other = report["encoders"]
     assert shipped["samples_seen"] == 100_608
-    state = torch.load(CHECKPOINT, weights_only=False, map_location="cpu")["state"]
-    assert other["samples_seen"] == state["samples_seen"]
+    assert other["samples_seen"] == state["state"]["samples_seen"]
+    assert 0.0 <= other["val_accuracy"] <= 1.0
     assert (tmp_path / "work" / "encoder-0" / "encoder.onnx").exists()
     for row in report["encoders"]:
         assert set(row["recipes"]) == set(RECIPES)
