@@ -82,7 +82,7 @@ def sphere_capture(
         # depth is z in the optical frame; rays_c has z = 1, so the ray parameter is the depth
         frames.append(np.where(disc >= 0, t, 0.0).astype(np.float32))
     return Capture(
-        depth_m=np.stack(frames),
+        depth=np.stack(frames),
         intrinsics=intr,
         T_world_camera=np.repeat(T_wc[None], n_frames, axis=0),
         T_world_gripper=np.array(T_wg),

@@ -7,7 +7,8 @@ rendered exactly as the benchmark does), the default bundle classifies:
 
 - **hand-eye errors**: a constant camera-pose error of 0 / 0.5 / 1 / 2 cm and 0 / 1 / 2 / 4°
   (T_world_camera -> T_world_camera @ E, the same E for every view; direction and axis drawn
-  per capture), without and with pose refinement (`service.pipeline.refine`);
+  per capture, the same at every size), the whole 4 x 4 grid, without and with pose refinement
+  (`service.pipeline.refine`; on the diagonal also without its gain check);
 - **imperfect turns**: a quarter of the frames dropped, a quarter duplicated, uneven wrist
   steps (36 angles drawn uniformly over the circle, re-rendered), a turn of 270° and of 180°
   (the first 27 and 18 views), and a garment that swings about the grasp point by up to 3°
@@ -34,7 +35,7 @@ import json
 import multiprocessing
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,11 @@ STUDY_SOURCES = {"in_distribution": "full", "rest_shapes": "full", "second_rig":
                  "foreign_meshes": "full", "foreign_meshes_second_rig": "views"}  # fmt: skip
 SELECTION_SOURCES = ("in_distribution", "second_rig", "rest_shapes")
 HAND_EYE = ((0.0, 0.0), (0.5, 1.0), (1.0, 2.0), (2.0, 4.0))
+HAND_EYE_CM = (0.0, 0.5, 1.0, 2.0)
+HAND_EYE_DEG = (0.0, 1.0, 2.0, 4.0)
+# The rest of the 4 x 4 grid of shift and turn: plain and with the service's refinement.
+HAND_EYE_GRID = tuple((cm, deg) for cm in HAND_EYE_CM for deg in HAND_EYE_DEG
+                      if (cm, deg) not in HAND_EYE)  # fmt: skip
 PREFIX_VIEWS = (3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 33, 36)
 DROP_SHARE = 0.25
 DUPLICATE_SHARE = 0.25
@@ -160,10 +166,11 @@ def nominal_capture(
 
 
 def run_case(
-    case: Case, foreign_root: Path | None = None, only_refined: bool = False
+    case: Case, foreign_root: Path | None = None, only: Callable[[str], bool] | None = None
 ) -> dict[str, Any]:
     """Every condition of one capture: label, top probability, cloud errors, per condition
-    (`only_refined`: only those with pose refinement, after a change to it)."""
+    (`only`: just the conditions it admits, and no views so far; after a change to pose
+    refinement, or when conditions are added)."""
     bundle = _bundle()
     prep = bundle.preprocessing
     v, faces, capture, rig = nominal_capture(case, foreign_root)
@@ -173,7 +180,7 @@ def run_case(
                            "item": case.item, "conditions": {}, "views": []}  # fmt: skip
 
     def evaluate(name: str, cap: Capture, refine: RefineSettings | None = None) -> None:
-        if only_refined and refine is None:
+        if only is not None and not only(name):
             return
         report = RefineReport()
         t = time.perf_counter()
@@ -193,7 +200,7 @@ def run_case(
 
     evaluate("nominal", capture)
     for k in PREFIX_VIEWS:
-        if k > capture.n_frames or only_refined:
+        if k > capture.n_frames or only is not None:
             break
         part = _frames(capture, range(k))
         try:
@@ -219,6 +226,13 @@ def run_case(
             evaluate(name, bad)
         for suffix, settings in REFINEMENTS.items():
             evaluate(f"{name} {suffix}", bad, settings)
+    for cm, deg in HAND_EYE_GRID:
+        direction.bit_generator.state = state
+        E = hand_eye_error(cm, deg, direction)
+        bad = replace(capture, T_world_camera=capture.T_world_camera @ E)
+        name = f"hand-eye {cm:g} cm {deg:g} deg"
+        evaluate(name, bad)
+        evaluate(f"{name} refined", bad, REFINEMENTS["refined"])
     n = capture.n_frames
     faults = np.random.default_rng([case.seed, 0xD0])
     evaluate("dropped 25%", _frames(capture, np.sort(faults.choice(n, n - int(n * DROP_SHARE),
@@ -258,11 +272,15 @@ def _work(args: tuple[Case, Path, Path | None, Path | None]) -> str:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if refresh_from is None or not (refresh_from / f"{case.key}.json").exists():
         row = run_case(case, foreign_root)
-    else:  # the refined conditions again, the rest as cached under another tag
+    else:  # the refined conditions and any new one, the rest as cached under another tag
         row = json.loads((refresh_from / f"{case.key}.json").read_text())
         if STUDY_SOURCES[case.source] == "full":
             kept = {k: v for k, v in row["conditions"].items() if "refined" not in k}
-            row["conditions"] = kept | run_case(case, foreign_root, only_refined=True)["conditions"]
+
+            def missing(name: str) -> bool:
+                return name not in kept
+
+            row["conditions"] = kept | run_case(case, foreign_root, only=missing)["conditions"]
     path = folder / f"{case.key}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp-{os.getpid()}")
@@ -459,6 +477,27 @@ def markdown(summary: dict[str, Any], seconds: float | None) -> str:
         + ").",
         "",
     ]
+    lines += ["### The whole grid: accuracy plain -> refined (chamfer, mm, refined)", "",
+              "Rows: the shift; columns: the turn (the same drawn direction and axis at every "
+              "size, per capture).", ""]  # fmt: skip
+    for s in full:
+        c = summary["sources"][s]["conditions"]
+        lines += [f"**{s}**", "", "| shift \\ turn | " + " | ".join(f"{d:g}°" for d in HAND_EYE_DEG)
+                  + " |", "|---" * (len(HAND_EYE_DEG) + 1) + "|"]  # fmt: skip
+        for cm in HAND_EYE_CM:
+            cells = []
+            for deg in HAND_EYE_DEG:
+                name = f"hand-eye {cm:g} cm {deg:g} deg"
+                plain = c.get("nominal" if not (cm or deg) else name)
+                ref = c.get(name + " refined")
+                cells.append(
+                    f"{plain['accuracy']:.2f} -> {ref['accuracy']:.2f} "
+                    f"({ref.get('chamfer_mm', 0):.1f})"
+                    if plain and ref
+                    else "-"
+                )
+            lines.append(f"| {cm:g} cm | " + " | ".join(cells) + " |")
+        lines.append("")
     lines += ["## Imperfect turns: accuracy (chamfer to the mesh, mm)", ""]
     names = ["nominal", "dropped 25%", "duplicated 25%", "uneven wrist steps", "turn 270 deg",
              "turn 180 deg", "swinging 3 deg", "swinging 3 deg refined",
@@ -545,8 +584,8 @@ def main() -> None:
         "rewritten after a code change that does not touch the captures)",
     )
     ap.add_argument("--refresh-from", default=None, metavar="TAG",
-                    help="after a change to pose refinement only: rerun the refined "
-                    "conditions, copy the rest from TAG")  # fmt: skip
+                    help="after a change to pose refinement only (or new conditions): rerun "
+                    "the refined conditions and any not in TAG, copy the rest from it")  # fmt: skip
     a = ap.parse_args()
     started = time.perf_counter()
     all_cases = study_cases(Sizes())

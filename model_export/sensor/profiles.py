@@ -117,7 +117,7 @@ def drop_frames(capture: Capture, rng: np.random.Generator) -> Capture:
     n_drop = min(int(round(rng.uniform(*DROP_FRACTION_RANGE) * n)), max(n - 6, 0))
     keep = np.sort(rng.choice(n, n - n_drop, replace=False))
     return Capture(
-        depth_m=capture.depth_m[keep],
+        depth=capture.depth[keep],
         intrinsics=capture.intrinsics,
         T_world_camera=capture.T_world_camera[keep],
         T_world_gripper=capture.T_world_gripper[keep],

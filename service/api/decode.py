@@ -24,7 +24,7 @@ from service.api.schemas import (
     SessionFrames,
 )
 from service.errors import InvalidCapture, InvalidMeta, InvalidPointCloud, UnsupportedMedia
-from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
+from service.pipeline.capture import Capture, Intrinsics, validate_capture
 from service.pipeline.segment import Region
 
 NPY_MAGIC = b"\x93NUMPY"
@@ -121,7 +121,8 @@ def _load_png(data: bytes, name: str) -> np.ndarray:
 
 
 def decode_depth(parts: list[DepthPart], depth_unit: str) -> np.ndarray:
-    """Decode the depth parts to an (N, H, W) float32 stack in metres."""
+    """Decode the depth parts to an (N, H, W) stack: float32 metres, or uint16 millimetres
+    (kept as they are: `Capture.frame_m` converts each frame when it is segmented)."""
     if not parts:
         raise InvalidCapture("the request has no depth part.")
     kinds = []
@@ -153,7 +154,7 @@ def decode_depth(parts: list[DepthPart], depth_unit: str) -> np.ndarray:
     if depth_unit == "mm":
         if stack.dtype != np.uint16:
             raise InvalidCapture(f"depth_unit 'mm' needs uint16 depth, got {stack.dtype}.")
-        return depth_mm_to_m(stack)
+        return stack
     if stack.dtype != np.float32:
         raise InvalidCapture(f"depth_unit 'm' needs float32 depth, got {stack.dtype}.")
     return stack
@@ -264,11 +265,10 @@ def capture_from_parts(
     """Decode and validate depth parts with their wire intrinsics and poses (a session's batch
     brings its poses, the session the rest)."""
     unit = DEPTH_UNITS[depth_unit]
-    depth_m = decode_depth(parts, unit)
-    return validate_capture(depth_m, intrinsics_from_wire(intrinsics),
+    depth = decode_depth(parts, unit)
+    return validate_capture(depth, intrinsics_from_wire(intrinsics),
                             _poses(T_world_camera, "T_world_camera"),
-                            _poses(T_world_gripper, "T_world_gripper"),
-                            from_millimetres=unit == "mm")  # fmt: skip
+                            _poses(T_world_gripper, "T_world_gripper"))  # fmt: skip
 
 
 MAX_CLOUD_POINTS = 2_000_000

@@ -19,7 +19,7 @@ import numpy as np
 
 from service.bundle import Bundle
 from service.errors import InvalidCapture, InvalidRequest, ModelNotFound
-from service.pipeline.capture import Capture, Intrinsics, depth_mm_to_m, validate_capture
+from service.pipeline.capture import Capture, Intrinsics, validate_capture
 
 HEADER_LENGTH = "inference-header-content-length"
 VERSION = "1"
@@ -118,7 +118,8 @@ def capture_of(tensors: dict[str, np.ndarray]) -> Capture:
     depth = tensors["depth"]
     if depth.ndim != 3:
         raise InvalidCapture(f"depth must be [N, H, W], got shape {list(depth.shape)}.")
-    depth_m = depth_mm_to_m(depth) if depth.dtype == np.uint16 else depth.astype(np.float32)
+    # uint16 millimetres are kept as they are (converted frame by frame when segmented).
+    depth_m = depth if depth.dtype == np.uint16 else depth.astype(np.float32)
     k = np.asarray(tensors["intrinsics"], dtype=np.float64)
     if k.shape == (3, 3):
         k = np.array([k[0, 0], k[1, 1], k[0, 2], k[1, 2]])
@@ -127,8 +128,7 @@ def capture_of(tensors: dict[str, np.ndarray]) -> Capture:
     intrinsics = Intrinsics(fx=float(k[0]), fy=float(k[1]), cx=float(k[2]), cy=float(k[3]),
                             width=int(depth.shape[2]), height=int(depth.shape[1]))  # fmt: skip
     return validate_capture(depth_m, intrinsics, tensors["T_world_camera"],
-                            tensors["T_world_gripper"],
-                            from_millimetres=depth.dtype == np.uint16)  # fmt: skip
+                            tensors["T_world_gripper"])  # fmt: skip
 
 
 def _bytes_element(text: str) -> bytes:

@@ -45,20 +45,32 @@ class Capture:
 
     Attributes
     ----------
-    depth_m : (N, H, W) float32, metres; 0 or NaN marks an invalid pixel.
+    depth : (N, H, W) float32 metres (0 or NaN marks an invalid pixel), or uint16 millimetres
+        (REP 118 16UC1, 0 invalid) kept as the client sent them: half the memory, each frame
+        converted when it is segmented (`frame_m`, the same bits as converting the stack).
     intrinsics : Intrinsics, with width == W and height == H.
     T_world_camera : (N, 4, 4) float64, maps optical camera-frame points to the world frame.
     T_world_gripper : (N, 4, 4) float64, maps gripper-frame points to the world frame (z up).
     """
 
-    depth_m: np.ndarray
+    depth: np.ndarray
     intrinsics: Intrinsics
     T_world_camera: np.ndarray
     T_world_gripper: np.ndarray
 
     @property
     def n_frames(self) -> int:
-        return int(self.depth_m.shape[0])
+        return int(self.depth.shape[0])
+
+    @property
+    def depth_m(self) -> np.ndarray:
+        """(N, H, W) float32 metres: the stack itself, or a converted copy of millimetres."""
+        return depth_mm_to_m(self.depth) if self.depth.dtype == np.uint16 else self.depth
+
+    def frame_m(self, i: int) -> np.ndarray:
+        """(H, W) float32 metres of frame i."""
+        frame = self.depth[i]
+        return depth_mm_to_m(frame) if frame.dtype == np.uint16 else frame
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
@@ -67,6 +79,13 @@ def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
     One pass: each value is cast to float32 (exactly) and multiplied in float32, the same bits
     as `depth_mm.astype(np.float32) * np.float32(0.001)` (tested on all 65,536 values)."""
     return np.multiply(depth_mm, np.float32(0.001), dtype=np.float32)
+
+
+# The largest millimetre value whose metres are within MAX_DEPTH_M (the conversion is
+# monotonic), so that millimetres are checked as they are and give the bits metres would.
+MAX_DEPTH_MM = int(
+    np.flatnonzero(depth_mm_to_m(np.arange(65536, dtype=np.uint16)) <= MAX_DEPTH_M)[-1]
+)
 
 
 def check_rigid(T: np.ndarray, name: str) -> np.ndarray:
@@ -99,19 +118,17 @@ def validate_capture(
     intrinsics: Intrinsics,
     T_world_camera: np.ndarray,
     T_world_gripper: np.ndarray,
-    from_millimetres: bool = False,
 ) -> Capture:
     """Check shapes, counts, units and rigidity, and return a Capture.
 
     Parameters
     ----------
-    depth_m : (N, H, W) float32, metres.
+    depth_m : (N, H, W) float32 metres, or uint16 millimetres, kept as millimetres: every
+        value is then finite and non-negative, and only depths beyond MAX_DEPTH_M (MAX_DEPTH_MM)
+        need looking for (one pass instead of five; the same result once converted).
     intrinsics : Intrinsics matching H and W.
     T_world_camera : (4, 4) for a fixed camera, or (N, 4, 4).
     T_world_gripper : (N, 4, 4).
-    from_millimetres : depth_m is `depth_mm_to_m` of uint16 millimetres, so every value is
-        finite and non-negative and only depths beyond MAX_DEPTH_M need looking for (one pass
-        instead of five; the same result).
     """
     depth_m = np.asarray(depth_m)
     if depth_m.ndim != 3:
@@ -123,8 +140,11 @@ def validate_capture(
         raise InvalidCapture(f"depth holds {n} frames; at most {MAX_FRAMES} are accepted.")
     if h * w > MAX_PIXELS or h < MIN_SIDE_PX or w < MIN_SIDE_PX:
         raise InvalidCapture(f"depth frames of {w}x{h} pixels are outside the accepted sizes.")
-    if depth_m.dtype != np.float32:
-        raise InvalidCapture(f"depth in metres must be float32, got {depth_m.dtype}.")
+    millimetres = depth_m.dtype == np.uint16
+    if depth_m.dtype != np.float32 and not millimetres:
+        raise InvalidCapture(
+            f"depth must be float32 metres or uint16 millimetres, got {depth_m.dtype}."
+        )
     if (intrinsics.width, intrinsics.height) != (w, h):
         raise InvalidCapture(
             f"intrinsics say {intrinsics.width}x{intrinsics.height} but the frames are {w}x{h}."
@@ -150,13 +170,14 @@ def validate_capture(
         raise InvalidCapture(f"T_world_camera holds {T_c.shape[0]} poses for {n} depth frames.")
     if T_g.shape[0] != n:
         raise InvalidCapture(f"T_world_gripper holds {T_g.shape[0]} poses for {n} depth frames.")
-    if not from_millimetres:
+    if millimetres:
+        if int(depth_m.max()) > MAX_DEPTH_MM:
+            depth_m = np.where(depth_m <= MAX_DEPTH_MM, depth_m, np.uint16(0))
+    else:
         valid = np.isfinite(depth_m) & (depth_m > 0) & (depth_m <= MAX_DEPTH_M)
         depth_m = np.where(valid, depth_m, np.float32(0.0))
-    elif float(depth_m.max()) > MAX_DEPTH_M:
-        depth_m = np.where(depth_m <= MAX_DEPTH_M, depth_m, np.float32(0.0))
     return Capture(
-        depth_m=depth_m.astype(np.float32, copy=False),
+        depth=depth_m,
         intrinsics=intrinsics,
         T_world_camera=T_c,
         T_world_gripper=T_g,

@@ -10,7 +10,7 @@ import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -120,8 +120,25 @@ def fuse_capture(
     timings = timings or Timings()
     region = region or preprocessing.region
     crops, planes = segment_and_cut(capture, region, preprocessing.support, floor_z_m, timings)
+    if refine is None or not refine.resegment or all(c is None for c in crops):
+        return fuse_segmented(crops, capture.T_world_camera, capture.T_world_gripper,
+                              preprocessing, timings, floor_z_m, refine, refine_report,
+                              planes)  # fmt: skip
+    report = refine_report if refine_report is not None else RefineReport()
+    t = time.perf_counter()
+    T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
+    posed = refine_poses(crops, capture.T_world_camera, T_G_camera, refine, report)
+    t = timings.stage("refine", t)
+    if report.applied:
+        # The region below the gripper and the support planes were placed with the reported
+        # poses: segment again at the corrected ones (the refined poses stay as fitted, the
+        # same as T_G_camera at the corrected poses, with each view's swing).
+        moved = replace(capture, T_world_camera=capture.T_world_camera @ report.correction)
+        crops, planes = segment_and_cut(moved, region, preprocessing.support, floor_z_m)
+        report.resegmented = True
+        timings.stage("resegment", t)
     return fuse_segmented(crops, capture.T_world_camera, capture.T_world_gripper, preprocessing,
-                          timings, floor_z_m, refine, refine_report, planes)  # fmt: skip
+                          timings, floor_z_m, None, None, planes, T_G_camera=posed)  # fmt: skip
 
 
 def _segment_frames(
@@ -130,7 +147,7 @@ def _segment_frames(
     """`segment.segment_frame_tested` of the frames `which`, in that order."""
 
     def one(i: int) -> tuple[Crop | None, bool]:
-        return segment_frame_tested(capture.depth_m[i], capture.intrinsics,
+        return segment_frame_tested(capture.frame_m(i), capture.intrinsics,
                                     capture.T_world_camera[i], capture.T_world_gripper[i],
                                     region, test)  # fmt: skip
 
@@ -232,10 +249,12 @@ def fuse_segmented(
     refine: RefineSettings | None = None,
     refine_report: RefineReport | None = None,
     planes: list[Plane] | None = None,
+    T_G_camera: np.ndarray | None = None,
 ) -> np.ndarray:
     """Support planes found over all the crops and cut away, then the crops fused: the second
     half of `fuse_capture`, shared with the session route (`pipeline.session`). Given the
-    `planes`, the crops have been cut already (`segment_and_cut`)."""
+    `planes`, the crops have been cut already (`segment_and_cut`); given `T_G_camera`, the
+    poses have been refined already and are fused as they are."""
     timings = timings or Timings()
     t = time.perf_counter()
     if planes is None:
@@ -247,7 +266,8 @@ def fuse_segmented(
             "no valid depth pixel lies inside the region below the gripper (or all of them lie "
             "on the floor, a table or a wall); check the poses, the depth unit and the region."
         )
-    T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
+    if T_G_camera is None:
+        T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
     if refine is not None:
         T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report)
         t = timings.stage("refine", t)

@@ -10,8 +10,10 @@ view (T_world_camera_i -> T_world_camera_i @ F, a fixed camera's extrinsics or a
 hand-eye transform), is fitted so that each view's points lie on the surfaces of the views
 `pair_offsets` further on in the turn, point to plane, by damped Gauss-Newton over F's six
 parameters, with the correspondences' reach narrowing from `max_distance_m[0]` to
-`max_distance_m[-1]`; a match whose normals differ by more than `max_normal_angle_deg` (the
-garment's other layer) is no match:
+`max_distance_m[-1]` and the pairs further apart in the turn joining the fit only once the
+reach has narrowed to their `pair_reach_m` (before, views 90° apart differ by more than the
+reach, and their matches are wrong ones); a match whose normals differ by more than
+`max_normal_angle_deg` (the garment's other layer) is no match:
 
 - the wrist angles are the robot's, exact to its encoders: no view is turned about the wrist
   axis on its own, only the common F moves every view, and what F cannot change (a shift along
@@ -24,7 +26,10 @@ garment's other layer) is no match:
 - then each view's own swing about the grasp point (the garment is not rigid in the gripper:
   it swings a little between views) is fitted, two horizontal-axis angles a view, jointly,
   the views' mean held at zero and the turn about the wrist axis left as reported; a view
-  that would swing past `max_swing_deg` keeps its pose.
+  that would swing past `max_swing_deg` keeps its pose;
+- with F applied, the one-shot routes segment the capture again at the corrected poses
+  (`resegment`, in `flow.fuse_capture`): the region below the gripper and the support planes
+  had been placed with the reported ones.
 
 Each view is thinned by open3d's voxel grid; normals, matches and the fit are numpy and
 scipy, seeded and exact, so the correction, and the cloud, are the same bits on every run.
@@ -33,7 +38,7 @@ Measured in `reports/capture_faults.md` (`model_export.evaluation.capture_faults
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,7 +56,11 @@ class RefineSettings:
     voxel_m: float = 0.012
     max_points_per_view: int = 150
     pair_offsets: tuple[int, ...] = (1, 3, 9)
-    max_distance_m: tuple[float, ...] = (0.06,) * 3 + (0.04,) * 3 + (0.025,) * 3 + (0.015,) * 3
+    # Each offset's pairs join the fit once the reach is at most this: while F is still far
+    # off, views far apart in the turn differ by more than the reach, and their matches are
+    # wrong ones (at 2 cm / 4 deg, 17 % of corrections were refused for that).
+    pair_reach_m: tuple[float, ...] = (float("inf"), 0.04, 0.025)
+    max_distance_m: tuple[float, ...] = (0.06,) * 3 + (0.04,) * 3 + (0.025,) * 4
     max_normal_angle_deg: float = 35.0
     normal_neighbours: int = 10
     min_points: int = 30
@@ -68,6 +77,11 @@ class RefineSettings:
     swing: bool = True
     swing_distance_m: tuple[float, ...] = (0.03, 0.02, 0.015, 0.01)
     max_swing_deg: float = 5.0
+    # With F applied, segment the capture again at the corrected poses (`flow.fuse_capture`):
+    # the region below the gripper and the support planes were placed with the reported ones,
+    # which at 2 cm / 4 deg clip a third to a half of some garments. The one-shot routes only:
+    # a session keeps each frame's crop, not its depth.
+    resegment: bool = True
     seed: int = 0
 
 
@@ -84,6 +98,9 @@ class RefineReport:
     views: int = 0
     swing_views: int = 0
     swing_mean_deg: float = 0.0
+    resegmented: bool = False
+    # F (4, 4), camera frame: T_world_camera_i @ F are the corrected poses (identity if refused).
+    correction: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -96,6 +113,7 @@ class RefineReport:
             "views": self.views,
             "swing_views": self.swing_views,
             "swing_mean_deg": round(self.swing_mean_deg, 3),
+            "resegmented": self.resegmented,
         }
 
 
@@ -134,10 +152,12 @@ def _views(crops: list[Crop | None], T_world_camera: np.ndarray, s: RefineSettin
     return out
 
 
-def _pairs(views: list[_View], s: RefineSettings) -> list[tuple[int, int]]:
-    """Each view with the views `pair_offsets` later in the turn (wrapping round)."""
+def _pairs(views: list[_View], s: RefineSettings, reach_m: float) -> list[tuple[int, int]]:
+    """Each view with the views `pair_offsets` later in the turn (wrapping round), of the
+    offsets whose `pair_reach_m` admits the reach `reach_m`."""
     m = len(views)
-    return sorted({(a, (a + k) % m) for a in range(m) for k in s.pair_offsets if k % m})
+    offsets = [k for k, r in zip(s.pair_offsets, s.pair_reach_m, strict=True) if reach_m <= r]
+    return sorted({(a, (a + k) % m) for a in range(m) for k in offsets if k % m})
 
 
 @dataclass(frozen=True)
@@ -293,14 +313,16 @@ def refine_poses(
     if len(views) < 3:
         report.reason = f"{len(views)} views hold points; at least 3 are needed"
         return T_G_camera
-    pairs = _pairs(views, s)
+    final = s.max_distance_m[-1]
+    pairs = _pairs(views, s, final)  # every offset's, at the narrowest reach
     cos_max = (
         float(np.cos(np.radians(s.max_normal_angle_deg))) if s.max_normal_angle_deg < 90 else 0.0
     )
     F = np.eye(4)
     step_m = float("inf")
     for distance in s.max_distance_m:
-        H, g, _, count = _system(views, pairs, T_G_camera, F, distance, cos_max)
+        H, g, _, count = _system(views, _pairs(views, s, distance), T_G_camera, F, distance,
+                                 cos_max)  # fmt: skip
         if count < 6:
             break
         # A weak prior pulls F towards the reported poses along what the views cannot see
@@ -309,7 +331,6 @@ def refine_poses(
         xi = -np.linalg.solve(H + prior * np.eye(6), g + prior * _log(F))
         F = F @ _exp(xi)
         step_m = float(np.linalg.norm(xi[3:]) + np.linalg.norm(xi[:3]))  # 1 rad ~ 1 m
-    final = s.max_distance_m[-1]
     _, _, before, _ = _system(views, pairs, T_G_camera, np.eye(4), final, cos_max)
     _, _, after, _ = _system(views, pairs, T_G_camera, F, final, cos_max)
     before, after = float(np.sqrt(before)), float(np.sqrt(after))
@@ -329,6 +350,7 @@ def refine_poses(
         )
     else:
         report.applied, report.reason = True, "applied"
+        report.correction = F
     posed = np.asarray(T_G_camera @ F) if report.applied else np.array(T_G_camera, copy=True)
     if s.swing:
         index = [v.index for v in views]

@@ -108,7 +108,8 @@ def test_a_mutated_depth_part_gives_a_service_error_or_a_stack(kind):
     def check(data, unit):
         stack = _only_our_errors(lambda: decode_depth([DepthPart(f"d.{kind}", data)], unit))
         if stack is not None:
-            assert stack.ndim == 3 and stack.dtype == np.float32
+            # millimetres are kept as sent (uint16), metres are float32
+            assert stack.ndim == 3 and stack.dtype == (np.uint16 if unit == "mm" else np.float32)
 
     check()
 

@@ -18,7 +18,7 @@ def _post(client, cap: Capture):
 
 def _frames(cap: Capture, keep) -> Capture:
     keep = list(keep)
-    return Capture(depth_m=cap.depth_m[keep], intrinsics=cap.intrinsics,
+    return Capture(depth=cap.depth_m[keep], intrinsics=cap.intrinsics,
                    T_world_camera=cap.T_world_camera[keep],
                    T_world_gripper=cap.T_world_gripper[keep])  # fmt: skip
 
@@ -47,7 +47,7 @@ def test_an_imperfect_turn_is_answered(client, full, keep):
 def test_a_garment_swinging_a_few_millimetres_between_views_is_answered(client):
     caps = [sphere_capture(n_frames=12, centre_gripper_m=(0.12 + 0.004 * np.sin(i), 0.0, -0.4))
             for i in range(12)]  # fmt: skip
-    swinging = Capture(depth_m=np.stack([c.depth_m[i] for i, c in enumerate(caps)]),
+    swinging = Capture(depth=np.stack([c.depth_m[i] for i, c in enumerate(caps)]),
                        intrinsics=caps[0].intrinsics, T_world_camera=caps[0].T_world_camera,
                        T_world_gripper=caps[0].T_world_gripper)  # fmt: skip
     still = _post(client, caps[0]).json()

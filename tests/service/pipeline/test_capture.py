@@ -85,13 +85,18 @@ def test_millimetres_convert_in_one_pass_to_the_same_bits_as_cast_then_multiply(
 
 
 @pytest.mark.parametrize("farthest_mm", [19_000, 20_000, 20_001, 65_535])
-def test_validating_millimetre_depth_takes_one_pass_and_gives_the_full_checks_result(farthest_mm):
-    from service.pipeline.capture import depth_mm_to_m
+def test_millimetre_depth_is_kept_as_sent_and_gives_the_full_checks_result(farthest_mm):
+    from service.pipeline.capture import MAX_DEPTH_MM, depth_mm_to_m
 
     intr = Intrinsics(fx=100.0, fy=100.0, cx=128.0, cy=128.0, width=256, height=256)
     mm = (np.arange(65536).reshape(1, 256, 256) % (farthest_mm + 1)).astype(np.uint16)
     metres = depth_mm_to_m(mm)
     full = validate_capture(metres, intr, np.eye(4), _poses(1)).depth_m
-    fast = validate_capture(metres, intr, np.eye(4), _poses(1), from_millimetres=True).depth_m
-    assert np.array_equal(full.view(np.uint32), fast.view(np.uint32))
+    kept = validate_capture(mm, intr, np.eye(4), _poses(1))
+    assert kept.depth.dtype == np.uint16  # half the memory of metres
+    assert np.array_equal(full.view(np.uint32), kept.depth_m.view(np.uint32))
+    assert np.array_equal(full[0].view(np.uint32), kept.frame_m(0).view(np.uint32))
+    assert (
+        depth_mm_to_m(np.uint16(MAX_DEPTH_MM)) <= 20.0 < depth_mm_to_m(np.uint16(MAX_DEPTH_MM + 1))
+    )
     assert bool((metres > 20.0).any()) == bool((full != metres).any())  # some were cut, or none

@@ -54,6 +54,7 @@ def test_a_hand_eye_error_is_corrected(sample):
     report = RefineReport()
     refined = fuse_capture(bad, PREP, refine=RefineSettings(), refine_report=report)
     assert report.applied, report.reason
+    assert report.resegmented  # the region and the planes placed again at the corrected poses
     assert report.residual_after_m < report.residual_before_m
     before, after = shape_error_m(smeared, clean), shape_error_m(refined, clean)
     assert before > 0.01 and after < 0.5 * before, (before, after)
@@ -75,15 +76,30 @@ def test_the_gain_check_keeps_exact_poses_bit_for_bit(sample):
     report = RefineReport()
     kept = fuse_capture(capture, PREP, refine=RefineSettings(), refine_report=report)
     assert not report.applied and "closer" in report.reason
-    assert report.swing_views == 0
+    assert report.swing_views == 0 and not report.resegmented
     assert np.array_equal(kept, clean)
 
 
 def test_too_few_views_are_left_as_they_are(sample):
     capture, _ = sample
-    two = replace(capture, depth_m=capture.depth_m[:2], T_world_camera=capture.T_world_camera[:2],
+    two = replace(capture, depth=capture.depth[:2], T_world_camera=capture.T_world_camera[:2],
                   T_world_gripper=capture.T_world_gripper[:2])  # fmt: skip
     report = RefineReport()
     cloud = fuse_capture(two, PREP, refine=RefineSettings(), refine_report=report)
     assert not report.applied and "at least 3" in report.reason
     assert np.array_equal(cloud, fuse_capture(two, PREP))
+
+
+def test_pairs_far_apart_in_the_turn_join_once_the_reach_has_narrowed():
+    from service.pipeline.refine import _pairs
+
+    s = RefineSettings(pair_offsets=(1, 3, 9), pair_reach_m=(float("inf"), 0.04, 0.025))
+    views = [object()] * 36
+    wide = _pairs(views, s, 0.06)  # type: ignore[arg-type]
+    assert wide == [(a, (a + 1) % 36) for a in range(36)]
+    middle = {(b - a) % 36 for a, b in _pairs(views, s, 0.04)}  # type: ignore[arg-type]
+    assert middle == {1, 3}
+    narrow = {(b - a) % 36 for a, b in _pairs(views, s, 0.025)}  # type: ignore[arg-type]
+    assert narrow == {1, 3, 9}
+    # An offset that wraps onto the view itself pairs nothing.
+    assert _pairs([object()] * 3, s, 0.025) == [(0, 1), (1, 2), (2, 0)]  # type: ignore[arg-type]

@@ -18,7 +18,7 @@ PREP = Preprocessing()
 
 def _frames(cap: Capture, keep) -> Capture:
     keep = list(keep)
-    return Capture(depth_m=cap.depth_m[keep], intrinsics=cap.intrinsics,
+    return Capture(depth=cap.depth_m[keep], intrinsics=cap.intrinsics,
                    T_world_camera=cap.T_world_camera[keep],
                    T_world_gripper=cap.T_world_gripper[keep])  # fmt: skip
 
