@@ -164,7 +164,9 @@ class ClassifyResponse(BaseModel):
     pose_refinement: dict[str, Any] | None = Field(
         default=None,
         description="With refine_poses: applied (bool), reason, the correction's translation_m "
-        "and rotation_deg, the views' residual before and after (m), the views used.",
+        "and rotation_deg, the views' residual before and after (m), the views used, the views "
+        "whose swing was fitted (swing_views, swing_mean_deg), and resegmented (bool: the "
+        "capture segmented again at the corrected poses).",
     )
     timings_ms: dict[str, float] = Field(description="Milliseconds per pipeline stage.")
 
