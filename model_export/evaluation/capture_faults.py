@@ -111,6 +111,13 @@ def hand_eye_error(cm: float, deg: float, rng: np.random.Generator) -> np.ndarra
     return E
 
 
+def with_hand_eye_error(capture: Capture, case: Case, cm: float, deg: float) -> Capture:
+    """The capture with a constant hand-eye error of `cm` and `deg` (T_world_camera @ E); its
+    direction and axis drawn from the case's seed, the same at every size."""
+    E = hand_eye_error(cm, deg, np.random.default_rng([case.seed, 0xE1]))
+    return replace(capture, T_world_camera=capture.T_world_camera @ E)
+
+
 def surface_samples(
     v: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator
 ) -> np.ndarray:
@@ -135,7 +142,7 @@ def cloud_errors_mm(points: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 
 def _frames(cap: Capture, keep: Iterable[int] | np.ndarray) -> Capture:
     keep = list(keep)
-    return Capture(cap.depth_m[keep], cap.intrinsics, cap.T_world_camera[keep],
+    return Capture(cap.depth[keep], cap.intrinsics, cap.T_world_camera[keep],
                    cap.T_world_gripper[keep])  # fmt: skip
 
 
@@ -215,21 +222,15 @@ def run_case(
                                                3)})  # fmt: skip
     if STUDY_SOURCES[case.source] != "full":
         return out
-    direction = np.random.default_rng([case.seed, 0xE1])
-    state = direction.bit_generator.state
     for cm, deg in HAND_EYE:
-        direction.bit_generator.state = state  # the same direction and axis at every size
-        E = hand_eye_error(cm, deg, direction)
-        bad = replace(capture, T_world_camera=capture.T_world_camera @ E)
+        bad = with_hand_eye_error(capture, case, cm, deg)
         name = f"hand-eye {cm:g} cm {deg:g} deg"
         if cm or deg:
             evaluate(name, bad)
         for suffix, settings in REFINEMENTS.items():
             evaluate(f"{name} {suffix}", bad, settings)
     for cm, deg in HAND_EYE_GRID:
-        direction.bit_generator.state = state
-        E = hand_eye_error(cm, deg, direction)
-        bad = replace(capture, T_world_camera=capture.T_world_camera @ E)
+        bad = with_hand_eye_error(capture, case, cm, deg)
         name = f"hand-eye {cm:g} cm {deg:g} deg"
         evaluate(name, bad)
         evaluate(f"{name} refined", bad, REFINEMENTS["refined"])

@@ -24,7 +24,6 @@ import json
 import multiprocessing
 import os
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +32,10 @@ from tqdm import tqdm
 
 from model_export.evaluation.capture_faults import (
     HAND_EYE,
-    hand_eye_error,
     nominal_capture,
     study_cases,
     surface_samples,
+    with_hand_eye_error,
 )
 from model_export.evaluation.sources import FOREIGN_SOURCES, Case, Sizes
 from service.bundle import load_bundle
@@ -100,13 +99,9 @@ def run_case(case: Case) -> dict[str, Any]:
     samples = surface_samples(v, faces, MESH_SAMPLES, np.random.default_rng([case.seed, 0x5E]))
     samples = samples @ capture.T_world_gripper[0, :3, :3].T  # the gravity-aligned gripper frame
     T_true = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
-    direction = np.random.default_rng([case.seed, 0xE1])  # as capture_faults draws it
-    state = direction.bit_generator.state
     out: dict[str, Any] = {"key": case.key, "source": case.source, "levels": {}}
     for cm, deg in HAND_EYE:
-        direction.bit_generator.state = state
-        E = hand_eye_error(cm, deg, direction)
-        bad = replace(capture, T_world_camera=capture.T_world_camera @ E)
+        bad = with_hand_eye_error(capture, case, cm, deg)  # as capture_faults draws it
         crops, _ = segment_and_cut(bad, prep.region, prep.support)
         T_bad = gravity_frame_poses(bad.T_world_camera, bad.T_world_gripper)
         rows = {}
