@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from model_export.corpus.base_meshes import BASE_MESH_GROUPS, load_base_meshes
-from model_export.corpus.families import PROCEDURAL_FAMILIES
+from model_export.corpus.families import CLOTH_LIKE_FAMILIES, PROCEDURAL_FAMILIES
 from model_export.corpus.meshes import rotation, transformed
 from model_export.corpus.sampling import sample_surface
 from service.pipeline.sampling import normalise_unit_ball
@@ -31,6 +31,9 @@ BASE_MESHES_CANDIDATES = (
     _REPO_ROOT.parent / "shared" / "data" / "base-meshes-2048.npz",
 )
 CLASS_NAMES: tuple[str, ...] = (*PROCEDURAL_FAMILIES, *BASE_MESH_GROUPS)
+# The widened corpus (``--cloth-like``): the same classes, then the cloth-like families, so that a
+# network pretrained on the first can go on with the second (its head widened by rows).
+WIDENED_CLASS_NAMES: tuple[str, ...] = (*CLASS_NAMES, *CLOTH_LIKE_FAMILIES)
 
 
 @dataclass(frozen=True)
@@ -75,9 +78,9 @@ def sample_family_shape(family: str, seed: int, index: int) -> NDArray[np.float3
     -------
     (2048, 3) float32, unitless, zero mean, inside the unit ball, z up.
     """
-    family_index = CLASS_NAMES.index(family)
+    family_index = WIDENED_CLASS_NAMES.index(family)
     rng = np.random.default_rng([seed, family_index, index])
-    mesh = PROCEDURAL_FAMILIES[family](rng)
+    mesh = {**PROCEDURAL_FAMILIES, **CLOTH_LIKE_FAMILIES}[family](rng)
     mesh = transformed(mesh, rotation_matrix=rotation("z", rng.uniform(0, 2 * np.pi)))
     return normalise_unit_ball(sample_surface(mesh, N_POINTS, rng))
 
@@ -100,6 +103,7 @@ def build_corpus(
     base_meshes_path: Path | None = None,
     *,
     progress: bool = False,
+    cloth_like: bool = False,
 ) -> ShapeCorpus:
     """Generate the corpus; the same arguments give identical arrays.
 
@@ -113,6 +117,9 @@ def build_corpus(
         ``base-meshes-2048.npz``; by default the first of :data:`BASE_MESHES_CANDIDATES`.
     progress : bool
         Show a tqdm bar over the procedural shapes.
+    cloth_like : bool
+        Add the cloth-like families as classes after all the others. The other shapes and their
+        train/validation split stay exactly those of the corpus without them.
     """
     base = load_base_meshes(base_meshes_path or locate_base_meshes())
     jobs = [(f, i) for f in PROCEDURAL_FAMILIES for i in range(shapes_per_family)]
@@ -124,7 +131,20 @@ def build_corpus(
     names = [f for f, _ in jobs] + base.groups.tolist()
     labels = np.array([CLASS_NAMES.index(n) for n in names], dtype=np.int64)
     is_val = stratified_split(labels, np.random.default_rng([seed, len(CLASS_NAMES)]))
-    return ShapeCorpus(points, labels, CLASS_NAMES, is_val)
+    if not cloth_like:
+        return ShapeCorpus(points, labels, CLASS_NAMES, is_val)
+    extra = [(f, i) for f in CLOTH_LIKE_FAMILIES for i in range(shapes_per_family)]
+    more = np.empty((len(extra), N_POINTS, 3), dtype=np.float32)
+    for k, (family, index) in enumerate(tqdm(extra, disable=not progress, unit="shape")):
+        more[k] = sample_family_shape(family, seed, index)
+    more_labels = np.array([WIDENED_CLASS_NAMES.index(f) for f, _ in extra], dtype=np.int64)
+    more_val = stratified_split(more_labels, np.random.default_rng([seed, len(CLASS_NAMES), 1]))
+    return ShapeCorpus(
+        np.concatenate([points, more]),
+        np.concatenate([labels, more_labels]),
+        WIDENED_CLASS_NAMES,
+        np.concatenate([is_val, more_val]),
+    )
 
 
 def save_corpus(corpus: ShapeCorpus, path: Path) -> None:
@@ -152,11 +172,13 @@ def load_corpus(path: Path) -> ShapeCorpus:
 
 def summarise(corpus: ShapeCorpus, seconds: float, seed: int, per_family: int) -> dict:
     """The JSON-ready summary written to ``reports/corpus.json``."""
+    cloth = [f for f in CLOTH_LIKE_FAMILIES if f in corpus.class_names]
     return {
         "seed": seed,
         "shapes_per_family": per_family,
         "points_per_shape": N_POINTS,
         "n_procedural_families": len(PROCEDURAL_FAMILIES),
+        **({"cloth_like_families": cloth} if cloth else {}),
         "n_base_mesh_groups": len(BASE_MESH_GROUPS),
         "n_classes": len(corpus.class_names),
         "procedural_families": list(PROCEDURAL_FAMILIES),
@@ -175,9 +197,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("data/corpus/corpus.npz"))
     parser.add_argument("--base-meshes", type=Path, default=None)
     parser.add_argument("--summary", type=Path, default=Path("reports/corpus.json"))
+    parser.add_argument(
+        "--cloth-like",
+        action="store_true",
+        help="add the cloth-like families (thin sheets and shells) as classes after the others",
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    corpus = build_corpus(args.seed, args.per_family, args.base_meshes, progress=True)
+    corpus = build_corpus(args.seed, args.per_family, args.base_meshes, progress=True,
+                          cloth_like=args.cloth_like)  # fmt: skip
     seconds = time.perf_counter() - start
     save_corpus(corpus, args.out)
     summary = summarise(corpus, seconds, args.seed, args.per_family)

@@ -7,7 +7,14 @@ from types import MappingProxyType
 
 import numpy as np
 
-from model_export.corpus import assemblies, composites, primitives, revolution, vehicles
+from model_export.corpus import (
+    assemblies,
+    cloth_like,
+    composites,
+    primitives,
+    revolution,
+    vehicles,
+)
 from model_export.corpus.meshes import Mesh
 
 ShapeFamily = Callable[[np.random.Generator], Mesh]
@@ -23,3 +30,7 @@ PROCEDURAL_FAMILIES: Mapping[str, ShapeFamily] = MappingProxyType(
     }
 )
 """Family name -> generator, in a fixed order that fixes the class indices."""
+
+CLOTH_LIKE_FAMILIES: Mapping[str, ShapeFamily] = MappingProxyType(dict(cloth_like.FAMILIES))
+"""Thin sheets and shells (`model_export.corpus.cloth_like`): classes of the widened corpus only,
+after all the others."""

@@ -33,24 +33,49 @@ from model_export.bundles.wide import (
 from model_export.datasets.wide_set import family_groups
 
 C = 0.03
+# The shape corpus's classes without the cloth-like families (`model_export.corpus.build`).
+ORIGINAL_CLASSES = 55
+CORPORA = (Path("data/corpus/corpus.npz"), Path("data/corpus/corpus_cloth.npz"))
 RECIPES = {"encoder alone": Candidate((), "logreg", C),
            "encoder + size + FPFH": Candidate(("size", "fpfh"), "logreg", C)}  # fmt: skip
 
 
-def _export(checkpoint: Path, out: Path, corpus: Path) -> dict[str, Any]:
-    """The checkpoint's encoder as ONNX in `out`, and what it saw."""
+def _export(checkpoint: Path, out: Path, corpora: list[Path]) -> dict[str, Any]:
+    """The checkpoint's encoder as ONNX in `out`, and what it saw: its validation accuracy on
+    the corpus of its own classes (of `corpora`), and on the shapes of the first corpus's
+    classes alone (which every corpus begins with), so that networks pretrained on the
+    original and on the widened corpus compare on the same shapes."""
     from model_export.training.checkpoint import load_encoder
     from model_export.training.onnx_export import export_encoder
     from model_export.training.train import TrainConfig, evaluate
 
     net, state = load_encoder(checkpoint)
+    names = [str(c) for c in torch_class_names(checkpoint)]
     export_encoder(net.encoder, out / "encoder.onnx")
-    with np.load(corpus, allow_pickle=False) as data:
-        val = data["is_val"]
-        accuracy, _ = evaluate(net, data["points"][val], data["labels"][val].astype(np.int64),
-                               len(data["class_names"]), TrainConfig())  # fmt: skip
-    return {"samples_seen": int(state["samples_seen"]), "val_accuracy": round(accuracy, 4),
-            "checkpoint": str(checkpoint)}  # fmt: skip
+    for corpus in corpora:
+        with np.load(corpus, allow_pickle=False) as data:
+            if [str(c) for c in data["class_names"]] != names:
+                continue
+            val, labels = data["is_val"], data["labels"].astype(np.int64)
+            accuracy, _ = evaluate(net, data["points"][val], labels[val], len(names),
+                                   TrainConfig())  # fmt: skip
+            shared = val & (labels < ORIGINAL_CLASSES)
+            on_shared = accuracy
+            if shared.sum() < val.sum():
+                on_shared, _ = evaluate(net, data["points"][shared], labels[shared],
+                                        len(names), TrainConfig())  # fmt: skip
+        return {"samples_seen": int(state["samples_seen"]), "val_accuracy": round(accuracy, 4),
+                "val_accuracy_original_classes": round(on_shared, 4), "classes": len(names),
+                "corpus": str(corpus), "widened": state.get("widened", []),
+                "checkpoint": str(checkpoint)}  # fmt: skip
+    raise ValueError(f"none of {[str(c) for c in corpora]} has {checkpoint}'s classes")
+
+
+def torch_class_names(checkpoint: Path) -> list[str]:
+    """The class names a training checkpoint was trained on."""
+    import torch
+
+    return list(torch.load(checkpoint, weights_only=False, map_location="cpu")["class_names"])
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -60,7 +85,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     add_wide_arguments(ap)
     ap.add_argument("--checkpoint", type=Path, action="append", default=[])
     ap.add_argument("--paper-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--corpus", type=Path, default=Path("data/corpus/corpus.npz"))
+    ap.add_argument("--corpus", type=Path, action="append", default=None,
+                    help="shape corpora, each checkpoint scored on the one of its classes "
+                    "(default: the original and the widened corpus)")  # fmt: skip
     ap.add_argument("--work", type=Path, default=Path("runs/pretraining_budget"))
     ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
     ap.add_argument("--out", type=Path, default=Path("reports/pretraining_budget.json"))
@@ -71,10 +98,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     encoders = [(a.paper_bundle / "encoder.onnx",
                  {"samples_seen": int(seen["samples_seen"]),
                   "val_accuracy": round(float(seen["val_accuracy"]), 4),
+                  "val_accuracy_original_classes": round(float(seen["val_accuracy"]), 4),
+                  "classes": ORIGINAL_CLASSES,
                   "checkpoint": f"{a.paper_bundle} (the shipped encoder)"})]  # fmt: skip
     for i, checkpoint in enumerate(a.checkpoint):
         out = a.work / f"encoder-{i}"
-        encoders.append((out / "encoder.onnx", _export(checkpoint, out, a.corpus)))
+        corpora = a.corpus or [c for c in CORPORA if c.exists()]
+        encoders.append((out / "encoder.onnx", _export(checkpoint, out, corpora)))
     rows: list[dict[str, Any]] = []
     for onnx, info in encoders:
         features, tags, _ = wide_features(a.wide, onnx, a.cache, 2, a.shards,
@@ -115,11 +145,21 @@ def markdown(report: dict[str, Any]) -> str:
         f"({rows[0]['captures']:,} captures); logistic regressions with C = {report['C']:g} "
         "(the default bundle's), leave one wide-set group out. No foreign capture is read.",
         "",
-        "| clouds seen | corpus val. accuracy | encoder alone | encoder + size + FPFH |",
-        "|---|---|---|---|",
+        f"A corpus of more than {ORIGINAL_CLASSES} classes is the widened one "
+        "(`model_export.corpus.build --cloth-like`: thin sheets and shells added), the run "
+        "resumed on it with its head widened; its validation accuracy is given on all its "
+        f"classes and on the {ORIGINAL_CLASSES} original ones alone.",
+        "",
+        "| clouds seen | corpus classes | corpus val. accuracy (original classes) "
+        "| encoder alone | encoder + size + FPFH |",
+        "|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['samples_seen']:,} | {r['val_accuracy']:.3f} | "
+        classes = r.get("classes", ORIGINAL_CLASSES)
+        widened = "".join(f", widened at {w['samples_seen']:,}" for w in r.get("widened", []))
+        original = r.get("val_accuracy_original_classes", r["val_accuracy"])
+        lines.append(f"| {r['samples_seen']:,} | {classes}{widened} | {r['val_accuracy']:.3f} "
+                     f"({original:.3f}) | "
                      f"{r['recipes']['encoder alone']['mean']:.3f} | "
                      f"{r['recipes']['encoder + size + FPFH']['mean']:.3f} |")  # fmt: skip
     lines += ["", "Per held-out group (encoder alone / encoder + size + FPFH):", "",

@@ -5,6 +5,12 @@
 
 Each epoch draws a fresh random 1024 of the 2048 points per shape and a random rotation about
 the vertical axis; sampling, normalisation and k-NN are the service's own functions.
+
+A run resumed on a corpus that has the checkpoint's classes and more after them (the widened
+corpus, ``model_export.corpus.build --cloth-like``) goes on with the head widened: the old
+classes keep their output rows and the optimiser its moments, the new rows start from the
+network's initialisation (`widen_head`), and the interrupted epoch starts again on the new corpus.
+The checkpoint's ``state["widened"]`` says when that happened.
 """
 
 from __future__ import annotations
@@ -83,6 +89,38 @@ def evaluate(
     return float((pred == labels).mean()), per_class
 
 
+def widen_head(
+    net: KnnNet, opt: torch.optim.Optimizer, old_model: dict[str, Any], old_optimizer: dict
+) -> None:
+    """Load a checkpoint whose last layer has fewer output rows (classes) than `net`'s.
+
+    Every tensor of the same shape is copied; the last layer's first rows are the old ones, the
+    rest keep `net`'s initialisation. The optimiser's moments are copied likewise, zero for the
+    new rows (as for a parameter never stepped).
+    """
+    fresh = net.state_dict()
+    for key, old in old_model.items():
+        new = fresh[key]
+        if new.shape == old.shape:
+            fresh[key] = old
+        elif new.shape[1:] == old.shape[1:] and new.shape[0] > old.shape[0]:
+            fresh[key] = torch.cat([old, new[old.shape[0] :]])
+        else:
+            raise ValueError(f"{key}: cannot widen {tuple(old.shape)} to {tuple(new.shape)}")
+    net.load_state_dict(fresh)
+    params = list(net.parameters())
+    moments: dict[int, dict[str, Any]] = {}
+    for index, entry in old_optimizer["state"].items():
+        shape = params[int(index)].shape
+        moments[int(index)] = {}
+        for name, value in entry.items():
+            if torch.is_tensor(value) and value.dim() > 0 and value.shape != shape:
+                pad = torch.zeros((shape[0] - value.shape[0], *value.shape[1:]), dtype=value.dtype)
+                value = torch.cat([value, pad])
+            moments[int(index)][name] = value
+    opt.load_state_dict({"state": moments, "param_groups": old_optimizer["param_groups"]})
+
+
 def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
     """Run or resume training until `cfg.epochs` or `cfg.max_minutes`; return the history."""
     torch.set_num_threads(cfg.threads)
@@ -108,11 +146,26 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
     rng_state = None
     if ckpt_path.exists():
         ckpt = torch.load(ckpt_path, weights_only=False)
-        net.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
+        old_names = [str(c) for c in ckpt.get("class_names", class_names)]
         state = ckpt["state"]
-        rng_state = ckpt["rng"]
-        print(f"resumed at epoch {state['epoch']} batch {state['batch']}")
+        if old_names == class_names:
+            net.load_state_dict(ckpt["model"])
+            opt.load_state_dict(ckpt["optimizer"])
+            rng_state = ckpt["rng"]
+            print(f"resumed at epoch {state['epoch']} batch {state['batch']}")
+        elif class_names[: len(old_names)] == old_names:
+            widen_head(net, opt, ckpt["model"], ckpt["optimizer"])
+            state["widened"] = state.get("widened", []) + [{
+                "samples_seen": state["samples_seen"], "classes_before": len(old_names),
+                "classes_after": n_classes, "added": class_names[len(old_names):]}]  # fmt: skip
+            state["batch"] = 0
+            print(f"resumed at epoch {state['epoch']} with the head widened from "
+                  f"{len(old_names)} to {n_classes} classes")  # fmt: skip
+        else:
+            raise ValueError(
+                f"{ckpt_path} was trained on other classes than {corpus_path}'s "
+                "(a run resumes only on a corpus that adds classes after the checkpoint's)"
+            )
 
     def save(rng: np.random.Generator) -> None:
         tmp = ckpt_path.with_suffix(".tmp")
@@ -157,7 +210,7 @@ def train(corpus_path: Path, out: Path, cfg: TrainConfig) -> dict:
             loss = loss_fn(net(pts, knn), torch.from_numpy(tr_y[idx]))
             loss.backward()
             opt.step()
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
             state["batch"] = b + 1
             state["samples_seen"] += len(idx)
             state["seconds"] = seconds_before + time.time() - started

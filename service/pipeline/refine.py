@@ -254,11 +254,11 @@ def _swing(
             return T
         # n . (R(w) p) moves as w . (p x n) for a rotation about the origin.
         ja, jb = np.cross(m.p_g[m.fa], m.normal)[:, :2], -np.cross(m.p_g[m.fb], m.normal)[:, :2]
+        # Every row has its two views' columns (a pair is two different views), each set once.
         J = np.zeros((len(m.r), 2 * n))
-        rows = np.arange(len(m.r))
-        for c in range(2):
-            np.add.at(J, (rows, 2 * m.owner[m.fa] + c), ja[:, c])
-            np.add.at(J, (rows, 2 * m.owner[m.fb] + c), jb[:, c])
+        rows = np.arange(len(m.r))[:, None]
+        J[rows, 2 * m.owner[m.fa][:, None] + np.arange(2)] = ja
+        J[rows, 2 * m.owner[m.fb][:, None] + np.arange(2)] = jb
         H, g = J.T @ J, J.T @ m.r
         scale = np.trace(H) / (2 * n)
         H = H + s.damping * scale * np.eye(2 * n) + scale * mean_rows.T @ mean_rows

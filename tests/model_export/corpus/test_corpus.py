@@ -14,6 +14,7 @@ from model_export.corpus.base_meshes import (
 from model_export.corpus.build import (
     CLASS_NAMES,
     N_POINTS,
+    WIDENED_CLASS_NAMES,
     ShapeCorpus,
     build_corpus,
     load_corpus,
@@ -21,7 +22,7 @@ from model_export.corpus.build import (
     save_corpus,
     stratified_split,
 )
-from model_export.corpus.families import PROCEDURAL_FAMILIES
+from model_export.corpus.families import CLOTH_LIKE_FAMILIES, PROCEDURAL_FAMILIES
 from model_export.corpus.meshes import Mesh, triangulate_polygon
 from model_export.corpus.sampling import sample_surface, triangle_areas
 
@@ -42,11 +43,12 @@ def test_families_and_base_mesh_groups_make_55_distinct_classes_like_shapenet():
     assert len(set(CLASS_NAMES)) == 55
 
 
-@pytest.mark.parametrize("family", list(PROCEDURAL_FAMILIES))
+@pytest.mark.parametrize("family", [*PROCEDURAL_FAMILIES, *CLOTH_LIKE_FAMILIES])
 def test_every_family_draws_valid_meshes_with_varying_proportions(family):
+    draw = {**PROCEDURAL_FAMILIES, **CLOTH_LIKE_FAMILIES}[family]
     extents = []
     for index in range(10):
-        mesh = PROCEDURAL_FAMILIES[family](np.random.default_rng([7, index]))
+        mesh = draw(np.random.default_rng([7, index]))
         assert mesh.vertices.shape[1] == 3 and mesh.faces.shape[1] == 3
         assert np.isfinite(mesh.vertices).all()
         assert mesh.faces.min() >= 0 and mesh.faces.max() < len(mesh.vertices)
@@ -180,3 +182,19 @@ def test_base_mesh_grouping_keeps_823_meshes_in_ten_groups_of_at_least_40():
     assert len(base.points) == 823 and len(dropped_names(path)) == 77
     counts = {g: int((base.groups == g).sum()) for g in BASE_MESH_GROUPS}
     assert min(counts.values()) >= 40, counts
+
+
+def test_the_widened_corpus_keeps_every_shape_and_split_and_adds_the_cloth_like_classes_last(
+    corpus,
+):
+    widened = build_corpus(seed=0, shapes_per_family=PER_FAMILY, cloth_like=True)
+    n = len(corpus.labels)
+    assert widened.class_names == WIDENED_CLASS_NAMES
+    assert widened.class_names[: len(CLASS_NAMES)] == CLASS_NAMES
+    np.testing.assert_array_equal(widened.points[:n], corpus.points)
+    np.testing.assert_array_equal(widened.labels[:n], corpus.labels)
+    np.testing.assert_array_equal(widened.is_val[:n], corpus.is_val)
+    added = widened.labels[n:]
+    assert sorted(set(added.tolist())) == list(range(len(CLASS_NAMES), len(WIDENED_CLASS_NAMES)))
+    assert widened.counts()["draped_sheet"] == PER_FAMILY
+    assert widened.is_val[n:].any() and not widened.is_val[n:].all()
