@@ -67,6 +67,11 @@ class Preprocessing:
     support: SupportSettings = field(default_factory=SupportSettings)
     # Hand-made descriptors appended to the encoder's feature (`pipeline.descriptors`).
     descriptors: tuple[str, ...] = ()
+    # Test-time sampling: the encoder's feature averaged over this many draws of the cloud
+    # (seeds sampling_seed, sampling_seed + 1, ...), the i-th turned by i / n of a turn about
+    # the vertical when test_time_turns is set (`encoder_feature`). 1: one draw, as trained.
+    test_time_samples: int = 1
+    test_time_turns: bool = False
     pipeline_version: int = PIPELINE_VERSION
 
     @property
@@ -299,6 +304,38 @@ def network_input(
     return sampled, knn_indices(sampled, preprocessing.k)
 
 
+def encoder_feature(
+    points: np.ndarray,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
+    timings: Timings | None = None,
+) -> np.ndarray:
+    """The encoder's (512,) float32 feature of a fused cloud ((M, 3) float32 metres): of one
+    draw (`network_input`), or the mean over `test_time_samples` draws, seeded in turn and, with
+    `test_time_turns`, the i-th turned by 2 pi i / n about the vertical (the unit ball's z),
+    encoded as one batch."""
+    timings = timings or Timings()
+    t = time.perf_counter()
+    n = preprocessing.test_time_samples
+    if n < 1:
+        raise ValueError(f"test_time_samples must be at least 1, not {n}")
+    draws = [network_input(points, preprocessing, preprocessing.sampling_seed + i)
+             for i in range(n)]  # fmt: skip
+    sampled = np.stack([d[0] for d in draws])
+    if preprocessing.test_time_turns:
+        angle = 2 * np.pi * np.arange(n) / n
+        c, s = np.cos(angle), np.sin(angle)
+        x, y = sampled[..., 0], sampled[..., 1]
+        sampled = np.stack([c[:, None] * x - s[:, None] * y, s[:, None] * x + c[:, None] * y,
+                            sampled[..., 2]], -1).astype(np.float32)  # fmt: skip
+        sampled[0] = draws[0][0]  # no turn: the very bits of one draw
+    knn = np.stack([d[1] for d in draws])
+    t = timings.stage("sample_knn", t)
+    features = encoder.features(sampled, knn)
+    timings.stage("encode", t)
+    return features[0] if n == 1 else features.mean(0, dtype=np.float64).astype(np.float32)
+
+
 def cloud_feature(
     points: np.ndarray,
     encoder: OnnxEncoder,
@@ -309,10 +346,8 @@ def cloud_feature(
     the encoder's feature followed by the bundle's descriptors (D = 0 when it names none)."""
     timings = timings or Timings()
     t = time.perf_counter()
-    sampled, knn = network_input(points, preprocessing)
-    t = timings.stage("sample_knn", t)
-    feature = encoder.features(sampled[None], knn[None])[0]
-    t = timings.stage("encode", t)
+    feature = encoder_feature(points, encoder, preprocessing, timings)
+    t = time.perf_counter()
     if not preprocessing.descriptors:
         return feature
     extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)

@@ -1,0 +1,59 @@
+"""Test-time sampling: the encoder's feature averaged over several draws of the cloud."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from service.bundle import load_bundle
+from service.pipeline.flow import Preprocessing, encoder_feature, network_input
+from service.settings import DEFAULT_BUNDLE
+
+
+@pytest.fixture(scope="module")
+def bundle():
+    return load_bundle(DEFAULT_BUNDLE, threads=1)
+
+
+def _cloud():
+    rng = np.random.default_rng(3)
+    return (rng.normal(size=(3000, 3)) * [0.2, 0.05, 0.4]).astype(np.float32)
+
+
+def test_one_draw_is_the_encoders_feature_of_the_network_input(bundle):
+    prep = bundle.preprocessing
+    assert prep.test_time_samples == 1 and not prep.test_time_turns
+    points, knn = network_input(_cloud(), prep)
+    expected = bundle.encoder.features(points[None], knn[None])[0]
+    assert np.array_equal(encoder_feature(_cloud(), bundle.encoder, prep), expected)
+
+
+@pytest.mark.parametrize("turned", [False, True])
+def test_several_draws_average_the_features_of_each_seeded_draw_turned_in_even_steps(
+    bundle, turned
+):
+    prep = replace(bundle.preprocessing, test_time_samples=4, test_time_turns=turned)
+    got = encoder_feature(_cloud(), bundle.encoder, prep)
+    singles = []
+    for i in range(4):
+        points, knn = network_input(_cloud(), prep, seed=prep.sampling_seed + i)
+        if turned:
+            a = 2 * np.pi * i / 4
+            R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+            points = (points.astype(np.float64) @ R.T).astype(np.float32)
+        singles.append(bundle.encoder.features(points[None], knn[None])[0])
+    np.testing.assert_allclose(got, np.mean(singles, 0), rtol=1e-4, atol=1e-5)
+    one = encoder_feature(_cloud(), bundle.encoder, bundle.preprocessing)
+    assert not np.allclose(got, one, atol=1e-4)
+
+
+def test_the_settings_round_trip_through_the_manifest_and_default_to_one_draw():
+    prep = Preprocessing(test_time_samples=4, test_time_turns=True)
+    assert Preprocessing.from_dict(prep.to_dict()) == prep
+    raw = Preprocessing().to_dict()
+    del raw["test_time_samples"], raw["test_time_turns"]  # a bundle made before them
+    assert Preprocessing.from_dict(raw) == Preprocessing()
+    with pytest.raises(ValueError, match="at least 1"):
+        encoder_feature(_cloud(), None, Preprocessing(test_time_samples=0))  # type: ignore[arg-type]
