@@ -261,13 +261,31 @@ def add_wide_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--cache", type=Path, default=FEATURE_CACHE)
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def study_parser(doc: str | None, out: Path, shards: bool = True) -> argparse.ArgumentParser:
+    """The arguments of a command over the wide set's features (`--wide`, `--cache`,
+    `--encoder-bundle`, `--out`, and `--shards` for tests), BLAS held to one thread (the
+    commands fit many small models side by side)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     add_wide_arguments(ap)
     ap.add_argument("--encoder-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--out", type=Path, default=Path("bundles/default"))
+    if shards:
+        ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
+    ap.add_argument("--out", type=Path, default=out)
+    return ap
+
+
+def write_study(report: dict[str, Any], out: Path, markdown: str | None = None) -> None:
+    """A study's JSON at `out`, and its markdown beside it (`.md`) when given."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=1) + "\n")
+    if markdown is not None:
+        out.with_suffix(".md").write_text(markdown)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = study_parser(__doc__, Path("bundles/default"), shards=False)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     started = time.perf_counter()

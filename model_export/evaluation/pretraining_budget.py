@@ -29,6 +29,7 @@ from model_export.bundles.wide import (
     add_wide_arguments,
     held_out_accuracy,
     wide_features,
+    write_study,
 )
 from model_export.datasets.wide_set import family_groups
 
@@ -126,9 +127,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     seconds = round(time.perf_counter() - started, 1)
     report = {"selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
               "C": C, "encoders": rows, "seconds": seconds}  # fmt: skip
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + "\n")
-    a.out.with_suffix(".md").write_text(markdown(report))
+    write_study(report, a.out, markdown(report))
     return report
 
 

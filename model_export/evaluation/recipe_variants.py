@@ -12,9 +12,6 @@ Writes reports/recipe_variants.json; the README quotes it.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +19,12 @@ import numpy as np
 
 from model_export.bundles.wide import (
     Candidate,
-    add_wide_arguments,
     columns,
     held_out_accuracy,
     make_model,
+    study_parser,
     wide_features,
+    write_study,
 )
 from model_export.datasets.wide_set import family_groups
 
@@ -49,14 +47,7 @@ def ensemble_accuracy(features: np.ndarray, labels: np.ndarray, groups: dict[str
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    add_wide_arguments(ap)
-    ap.add_argument("--encoder-bundle", type=Path, default=Path("bundles/paper"))
-    ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
-    ap.add_argument("--out", type=Path, default=Path("reports/recipe_variants.json"))
-    a = ap.parse_args(argv)
+    a = study_parser(__doc__, Path("reports/recipe_variants.json")).parse_args(argv)
     features, tags, _ = wide_features(a.wide, a.encoder_bundle / "encoder.onnx", a.cache, 2,
                                       a.shards)  # fmt: skip
     labels = tags["label"].astype(str)
@@ -75,8 +66,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  {r['variant']:64s} mean held-out {r['mean']:.3f}", flush=True)
     report = {"selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
               "variants": rows}  # fmt: skip
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + "\n")
+    write_study(report, a.out)
     return report
 
 

@@ -15,9 +15,6 @@ foreign capture is read. Writes reports/test_time.json and reports/test_time.md.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -28,10 +25,11 @@ import numpy as np
 from model_export.bundles.features import parallel_features
 from model_export.bundles.wide import (
     Candidate,
-    add_wide_arguments,
     columns,
     held_out_accuracy,
+    study_parser,
     wide_features,
+    write_study,
 )
 from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
 from service.bundle import sha256_file
@@ -64,14 +62,8 @@ def variant_features(
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    add_wide_arguments(ap)
-    ap.add_argument("--encoder-bundle", type=Path, default=Path("bundles/paper"))
+    ap = study_parser(__doc__, Path("reports/test_time.json"))
     ap.add_argument("--test-time-cache", type=Path, default=CACHE)
-    ap.add_argument("--shards", type=int, default=None, help="the first shards only (tests)")
-    ap.add_argument("--out", type=Path, default=Path("reports/test_time.json"))
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder = a.encoder_bundle / "encoder.onnx"
@@ -104,9 +96,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     report = {"selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
               "captures": int(len(labels)), "encoder": str(encoder), "variants": rows,
               "seconds": round(time.perf_counter() - started, 1)}  # fmt: skip
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(report, indent=1) + "\n")
-    a.out.with_suffix(".md").write_text(markdown(report))
+    write_study(report, a.out, markdown(report))
     return report
 
 
