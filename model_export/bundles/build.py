@@ -21,6 +21,7 @@ import numpy as np
 from model_export.bundles.features import encoder_features
 from model_export.bundles.svm import fit_svm
 from model_export.bundles.write import write_bundle
+from model_export.corpus.families import CLOTH_LIKE_FAMILIES
 from model_export.datasets.garment_set import load_set
 from model_export.garments.hanging import GARMENT_CLASSES
 from model_export.training.checkpoint import load_encoder
@@ -28,6 +29,15 @@ from model_export.training.onnx_export import export_encoder
 from model_export.training.train import TrainConfig, evaluate
 from service.pipeline.encoder import OnnxEncoder
 from service.pipeline.flow import Preprocessing
+
+
+def describe_corpus(class_names: list[str], n_shapes: int) -> str:
+    """What a shape corpus holds, for a bundle's provenance."""
+    cloth = [c for c in class_names if c in CLOTH_LIKE_FAMILIES]
+    widened = f" + {len(cloth)} cloth-like families ({', '.join(cloth)})" if cloth else ""
+    return (f"procedural shape corpus (45 families x 200) + 823 CC0 base meshes in 10 groups"
+            f"{widened}; {len(class_names)} classes, {n_shapes:,} shapes, seed 0 "
+            "(model_export.corpus.build)")  # fmt: skip
 
 
 def main() -> None:
@@ -49,6 +59,7 @@ def main() -> None:
     with np.load(args.corpus, allow_pickle=False) as data:
         val = data["is_val"]
         n_classes = len(data["class_names"])
+        corpus_text = describe_corpus([str(c) for c in data["class_names"]], len(val))
         val_accuracy, _ = evaluate(
             net,
             data["points"][val],
@@ -71,8 +82,7 @@ def main() -> None:
         history = state.get("history", [])
         provenance = {
             "encoder": {
-                "corpus": "procedural shape corpus (45 families x 200) + 823 CC0 base meshes "
-                "in 10 groups; 55 classes, 9,823 shapes, seed 0 (model_export.corpus.build)",
+                "corpus": corpus_text,
                 "epochs_completed": state["epoch"],
                 "batches_into_current_epoch": state["batch"],
                 "samples_seen": state["samples_seen"],
