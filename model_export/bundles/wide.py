@@ -65,6 +65,7 @@ WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
 # every command that reads them.
 WIDE_ROOT = Path("data/wide_set")
 FEATURE_CACHE = Path("data/cache/wide_features")
+TEST_TIME_CACHE = Path("data/cache/test_time")
 
 Split = tuple[np.ndarray, np.ndarray]
 
@@ -239,6 +240,24 @@ def wide_features(
     return np.concatenate([rows[path] for path, _, _ in loaded]), all_tags, prep
 
 
+def test_time_features(
+    root: Path, encoder: Path, prep: Any, draws: int, turned: bool, cache: Path,
+    shards: int | None, workers: int = 2,
+) -> np.ndarray:  # fmt: skip
+    """(S, 512) encoder features of every stored wide cloud, averaged over `draws` draws
+    (`Preprocessing.test_time_samples`, turned in even steps when `turned`); cached under the
+    encoder's hash."""
+    stored = cache / sha256_file(encoder)[:12] / f"draws{draws}-turned{int(turned)}-{shards}.npy"
+    if stored.exists():
+        return np.load(stored)
+    clouds = [c for path in shard_paths(root)[:shards] for c in load_shard(path)[0]]
+    one = replace(prep, descriptors=(), test_time_samples=draws, test_time_turns=turned)
+    features = parallel_features(clouds, encoder, one, workers)
+    stored.parent.mkdir(parents=True, exist_ok=True)
+    np.save(stored, features)
+    return features
+
+
 def previous_stopping_rule(path: Path) -> dict[str, Any] | None:
     """The stopping rule of the bundle about to be overwritten, when it stops on turn coverage
     alone (no probability threshold, so no classifier's confidence is in it); else None, and
@@ -287,10 +306,25 @@ def write_study(report: dict[str, Any], out: Path, markdown: str | None = None) 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = study_parser(__doc__, Path("bundles/default"), shards=False)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--test-time-samples", type=int, default=1,
+                    help="the encoder's feature averaged over this many draws of each cloud "
+                    "(Preprocessing.test_time_samples), in fitting and in the bundle")  # fmt: skip
+    ap.add_argument(
+        "--test-time-turns",
+        action="store_true",
+        help="each draw turned by its share of a turn (Preprocessing.test_time_turns)",
+    )
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
     features, tags, full_prep = wide_features(a.wide, encoder_path, a.cache, a.workers)
+    if a.test_time_samples > 1 or a.test_time_turns:
+        features = features.copy()
+        features[:, :FEATURE_DIM] = test_time_features(
+            a.wide, encoder_path, full_prep, a.test_time_samples, a.test_time_turns,
+            TEST_TIME_CACHE, None, a.workers)  # fmt: skip
+        full_prep = replace(full_prep, test_time_samples=a.test_time_samples,
+                            test_time_turns=a.test_time_turns)  # fmt: skip
     labels = tags["label"].astype(str)
     groups = family_groups(tags)
     candidates = [Candidate(d, m, C) for d in DESCRIPTOR_SETS for m in MODELS for C in C_GRID]

@@ -128,6 +128,11 @@ def predict(
         if method not in features:
             features[method] = _features(method, entries, paper)
         x = features[method]
+    elif method == "default_bundle" and _own_draws(bundles[method], paper):
+        # a default bundle that averages draws (test-time sampling) computes its own features
+        if "default" not in features:
+            features["default"] = _features("full", entries, bundles[method])
+        x = features["default"][:, columns(bundles[method].preprocessing.descriptors)]
     else:
         if "full" not in features:
             features["full"] = _features("full", entries, paper)
@@ -141,6 +146,13 @@ def predict(
     classifier = bundles[method].classifier if method in BUNDLE_METHODS else model
     proba = classifier.probabilities(x)
     return np.array(classifier.classes)[proba.argmax(1)], proba
+
+
+def _own_draws(bundle: Bundle, paper: Bundle) -> bool:
+    """Whether `bundle` draws the encoder's input otherwise than the paper bundle."""
+    mine, theirs = bundle.preprocessing, paper.preprocessing
+    return (mine.test_time_samples, mine.test_time_turns) != (
+        theirs.test_time_samples, theirs.test_time_turns)  # fmt: skip
 
 
 def coverage(proba: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float | None]]:
@@ -390,7 +402,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if b.classes != GARMENT_CLASSES:
             raise SystemExit(f"the bundle's classes {b.classes} are not {GARMENT_CLASSES}")
     default, paper = bundles["default_bundle"], bundles["paper_bundle"]
-    if replace(default.preprocessing, descriptors=()) != paper.preprocessing or (
+    shared = replace(default.preprocessing, descriptors=(), test_time_samples=1,
+                     test_time_turns=False)  # fmt: skip
+    if shared != paper.preprocessing or (
         default.manifest["files"]["encoder.onnx"] != paper.manifest["files"]["encoder.onnx"]
     ):
         raise SystemExit("the two bundles must share the encoder and the fusion settings")

@@ -16,23 +16,22 @@ foreign capture is read. Writes reports/test_time.json and reports/test_time.md.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from model_export.bundles.features import parallel_features
 from model_export.bundles.wide import (
+    TEST_TIME_CACHE,
     Candidate,
     columns,
     held_out_accuracy,
     study_parser,
+    test_time_features,
     wide_features,
     write_study,
 )
-from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
-from service.bundle import sha256_file
+from model_export.datasets.wide_set import family_groups
 from service.pipeline.encoder import FEATURE_DIM
 
 # name: (draws, turned)
@@ -42,28 +41,11 @@ VARIANTS: dict[str, tuple[int, bool]] = {
     "4 draws, turned": (4, True),
 }
 C_VALUES = (0.01, 0.03, 0.1)
-CACHE = Path("data/cache/test_time")
-
-
-def variant_features(
-    root: Path, encoder: Path, prep: Any, draws: int, turned: bool, cache: Path,
-    shards: int | None, workers: int = 2,
-) -> np.ndarray:  # fmt: skip
-    """(S, 512) encoder features of every stored wide cloud with `draws` draws (cached)."""
-    stored = cache / sha256_file(encoder)[:12] / f"draws{draws}-turned{int(turned)}-{shards}.npy"
-    if stored.exists():
-        return np.load(stored)
-    clouds = [c for path in shard_paths(root)[:shards] for c in load_shard(path)[0]]
-    one = replace(prep, descriptors=(), test_time_samples=draws, test_time_turns=turned)
-    features = parallel_features(clouds, encoder, one, workers)
-    stored.parent.mkdir(parents=True, exist_ok=True)
-    np.save(stored, features)
-    return features
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = study_parser(__doc__, Path("reports/test_time.json"))
-    ap.add_argument("--test-time-cache", type=Path, default=CACHE)
+    ap.add_argument("--test-time-cache", type=Path, default=TEST_TIME_CACHE)
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder = a.encoder_bundle / "encoder.onnx"
@@ -75,8 +57,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     for name, (draws, turned) in VARIANTS.items():
         t = time.perf_counter()
-        encoded = variant_features(a.wide, encoder, prep, draws, turned, a.test_time_cache,
-                                   a.shards)  # fmt: skip
+        encoded = test_time_features(a.wide, encoder, prep, draws, turned,
+                                     a.test_time_cache, a.shards)  # fmt: skip
         if draws == 1 and not np.array_equal(encoded, cached[:, :FEATURE_DIM]):
             raise AssertionError("one draw must give the cached features' very bits")
         features = np.concatenate([encoded, descriptors], 1)
