@@ -258,6 +258,16 @@ def test_time_features(
     return features
 
 
+def test_time_text(prep: Any) -> str:
+    """The provenance's words for a bundle's test-time sampling ('' for one draw)."""
+    if prep.test_time_samples == 1 and not prep.test_time_turns:
+        return ""
+    turned = ", each turned by its share of a turn about the vertical"
+    turned = turned if prep.test_time_turns else ""
+    return (f"; the encoder's feature averaged over {prep.test_time_samples} draws of the "
+            f"cloud{turned} (model_export.evaluation.test_time)")  # fmt: skip
+
+
 def previous_stopping_rule(path: Path) -> dict[str, Any] | None:
     """The stopping rule of the bundle about to be overwritten, when it stops on turn coverage
     alone (no probability threshold, so no classifier's confidence is in it); else None, and
@@ -352,7 +362,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     provenance = {
         "what": "default bundle: the paper bundle's pretrained encoder, frozen, with descriptors "
         f"{list(chosen.descriptors)} and a {chosen.model} fitted on the wide training set, chosen "
-        "by leave-one-family-out accuracy (model_export.bundles.wide)",
+        "by leave-one-family-out accuracy (model_export.bundles.wide)" + test_time_text(full_prep),
         "encoder": {**paper["provenance"]["encoder"], "from_bundle": str(a.encoder_bundle)},
         "classifier": {
             "data": "synthetic: the wide training set (model_export.datasets.wide_set): sewn "

@@ -23,8 +23,7 @@ def _cloud():
 
 
 def test_one_draw_is_the_encoders_feature_of_the_network_input(bundle):
-    prep = bundle.preprocessing
-    assert prep.test_time_samples == 1 and not prep.test_time_turns
+    prep = replace(bundle.preprocessing, test_time_samples=1, test_time_turns=False)
     points, knn = network_input(_cloud(), prep)
     expected = bundle.encoder.features(points[None], knn[None])[0]
     assert np.array_equal(encoder_feature(_cloud(), bundle.encoder, prep), expected)
@@ -45,7 +44,7 @@ def test_several_draws_average_the_features_of_each_seeded_draw_turned_in_even_s
             points = (points.astype(np.float64) @ R.T).astype(np.float32)
         singles.append(bundle.encoder.features(points[None], knn[None])[0])
     np.testing.assert_allclose(got, np.mean(singles, 0), rtol=1e-4, atol=1e-5)
-    one = encoder_feature(_cloud(), bundle.encoder, bundle.preprocessing)
+    one = encoder_feature(_cloud(), bundle.encoder, replace(prep, test_time_samples=1))
     assert not np.allclose(got, one, atol=1e-4)
 
 
