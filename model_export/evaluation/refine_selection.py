@@ -67,6 +67,8 @@ VARIANTS: dict[str, RefineSettings] = {
         pair_reach_m=_ALL_PAIRS, max_distance_m=_TO_15_MM
     ),
     "service's now (+ gain check, + swing)": RefineSettings(),
+    "service's now, F from every 2nd view's points": RefineSettings(fit_source_stride=2),
+    "service's now, F from every 3rd view's points": RefineSettings(fit_source_stride=3),
 }
 
 

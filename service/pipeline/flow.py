@@ -53,6 +53,10 @@ def _segment_pool() -> ThreadPoolExecutor:
         return _POOL[0]
 
 
+# Each draw is one more cloud through the encoder a request (about 10 ms on the 2 cores).
+MAX_TEST_TIME_SAMPLES = 16
+
+
 @dataclass(frozen=True)
 class Preprocessing:
     """Every parameter between the depth frames and the network input; stored in bundle.json."""
@@ -73,6 +77,15 @@ class Preprocessing:
     test_time_samples: int = 1
     test_time_turns: bool = False
     pipeline_version: int = PIPELINE_VERSION
+
+    def __post_init__(self) -> None:
+        # A bundle naming an impossible count is refused when it loads, not at a request.
+        n = self.test_time_samples
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_TEST_TIME_SAMPLES:
+            raise ValueError(
+                f"test_time_samples must be a whole number from 1 to {MAX_TEST_TIME_SAMPLES}, "
+                f"not {n!r}"
+            )
 
     @property
     def fusion(self) -> FusionConfig:
@@ -317,8 +330,6 @@ def encoder_feature(
     timings = timings or Timings()
     t = time.perf_counter()
     n = preprocessing.test_time_samples
-    if n < 1:
-        raise ValueError(f"test_time_samples must be at least 1, not {n}")
     draws = [network_input(points, preprocessing, preprocessing.sampling_seed + i)
              for i in range(n)]  # fmt: skip
     sampled = np.stack([d[0] for d in draws])

@@ -61,6 +61,10 @@ class RefineSettings:
     # wrong ones (at 2 cm / 4 deg, 17 % of corrections were refused for that).
     pair_reach_m: tuple[float, ...] = (float("inf"), 0.04, 0.025)
     max_distance_m: tuple[float, ...] = (0.06,) * 3 + (0.04,) * 3 + (0.025,) * 4
+    # The common F is fitted from the points of every fit_source_stride-th view (each still
+    # matched to the views pair_offsets on, all of them): F is one transform for every view,
+    # so fewer sources fit it at less cost. The swing stage uses every view.
+    fit_source_stride: int = 1
     max_normal_angle_deg: float = 35.0
     normal_neighbours: int = 10
     min_points: int = 30
@@ -152,12 +156,14 @@ def _views(crops: list[Crop | None], T_world_camera: np.ndarray, s: RefineSettin
     return out
 
 
-def _pairs(views: list[_View], s: RefineSettings, reach_m: float) -> list[tuple[int, int]]:
-    """Each view with the views `pair_offsets` later in the turn (wrapping round), of the
-    offsets whose `pair_reach_m` admits the reach `reach_m`."""
+def _pairs(
+    views: list[_View], s: RefineSettings, reach_m: float, stride: int = 1
+) -> list[tuple[int, int]]:
+    """Each `stride`-th view with the views `pair_offsets` later in the turn (wrapping round),
+    of the offsets whose `pair_reach_m` admits the reach `reach_m`."""
     m = len(views)
     offsets = [k for k, r in zip(s.pair_offsets, s.pair_reach_m, strict=True) if reach_m <= r]
-    return sorted({(a, (a + k) % m) for a in range(m) for k in offsets if k % m})
+    return sorted({(a, (a + k) % m) for a in range(0, m, stride) for k in offsets if k % m})
 
 
 @dataclass(frozen=True)
@@ -315,14 +321,15 @@ def refine_poses(
         return T_G_camera
     final = s.max_distance_m[-1]
     pairs = _pairs(views, s, final)  # every offset's, at the narrowest reach
+    fit_pairs = _pairs(views, s, final, s.fit_source_stride)
     cos_max = (
         float(np.cos(np.radians(s.max_normal_angle_deg))) if s.max_normal_angle_deg < 90 else 0.0
     )
     F = np.eye(4)
     step_m = float("inf")
     for distance in s.max_distance_m:
-        H, g, _, count = _system(views, _pairs(views, s, distance), T_G_camera, F, distance,
-                                 cos_max)  # fmt: skip
+        H, g, _, count = _system(views, _pairs(views, s, distance, s.fit_source_stride),
+                                 T_G_camera, F, distance, cos_max)  # fmt: skip
         if count < 6:
             break
         # A weak prior pulls F towards the reported poses along what the views cannot see
@@ -331,8 +338,8 @@ def refine_poses(
         xi = -np.linalg.solve(H + prior * np.eye(6), g + prior * _log(F))
         F = F @ _exp(xi)
         step_m = float(np.linalg.norm(xi[3:]) + np.linalg.norm(xi[:3]))  # 1 rad ~ 1 m
-    _, _, before, _ = _system(views, pairs, T_G_camera, np.eye(4), final, cos_max)
-    _, _, after, _ = _system(views, pairs, T_G_camera, F, final, cos_max)
+    _, _, before, _ = _system(views, fit_pairs, T_G_camera, np.eye(4), final, cos_max)
+    _, _, after, _ = _system(views, fit_pairs, T_G_camera, F, final, cos_max)
     before, after = float(np.sqrt(before)), float(np.sqrt(after))
     moved = float(np.linalg.norm(F[:3, 3]))
     turned = float(np.degrees(np.linalg.norm(Rotation.from_matrix(F[:3, :3]).as_rotvec())))

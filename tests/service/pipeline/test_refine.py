@@ -103,3 +103,9 @@ def test_pairs_far_apart_in_the_turn_join_once_the_reach_has_narrowed():
     assert narrow == {1, 3, 9}
     # An offset that wraps onto the view itself pairs nothing.
     assert _pairs([object()] * 3, s, 0.025) == [(0, 1), (1, 2), (2, 0)]  # type: ignore[arg-type]
+    # With a stride, only every stride-th view is a source, at the same offsets; at 2 every
+    # view still takes part, the others as targets.
+    strided = _pairs(views, s, 0.025, 2)  # type: ignore[arg-type]
+    assert {a for a, _ in strided} == set(range(0, 36, 2))
+    assert {(b - a) % 36 for a, b in strided} == {1, 3, 9}
+    assert {v for pair in strided for v in pair} == set(range(36))

@@ -54,5 +54,21 @@ def test_the_settings_round_trip_through_the_manifest_and_default_to_one_draw():
     raw = Preprocessing().to_dict()
     del raw["test_time_samples"], raw["test_time_turns"]  # a bundle made before them
     assert Preprocessing.from_dict(raw) == Preprocessing()
-    with pytest.raises(ValueError, match="at least 1"):
-        encoder_feature(_cloud(), None, Preprocessing(test_time_samples=0))  # type: ignore[arg-type]
+    for bad in (0, 17, 2.5, True):
+        with pytest.raises(ValueError, match="whole number from 1 to 16"):
+            Preprocessing(test_time_samples=bad)  # type: ignore[arg-type]
+
+
+def test_a_bundle_naming_an_impossible_count_of_draws_is_refused_when_it_loads(tmp_path):
+    import json
+    import shutil
+
+    from service.errors import BundleError
+
+    folder = tmp_path / "bundle"
+    shutil.copytree(DEFAULT_BUNDLE, folder)
+    manifest = json.loads((folder / "bundle.json").read_text())
+    manifest["preprocessing"]["test_time_samples"] = 0
+    (folder / "bundle.json").write_text(json.dumps(manifest))
+    with pytest.raises(BundleError, match="test_time_samples"):
+        load_bundle(folder, threads=1)
