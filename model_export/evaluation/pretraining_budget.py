@@ -31,11 +31,12 @@ from model_export.bundles.wide import (
     wide_features,
     write_study,
 )
+from model_export.corpus.build import CLASS_NAMES
 from model_export.datasets.wide_set import family_groups
 
 C = 0.03
-# The shape corpus's classes without the cloth-like families (`model_export.corpus.build`).
-ORIGINAL_CLASSES = 55
+# The shape corpus's classes without the cloth-like families.
+ORIGINAL_CLASSES = len(CLASS_NAMES)
 CORPORA = (Path("data/corpus/corpus.npz"), Path("data/corpus/corpus_cloth.npz"))
 RECIPES = {"encoder alone": Candidate((), "logreg", C),
            "encoder + size + FPFH": Candidate(("size", "fpfh"), "logreg", C)}  # fmt: skip

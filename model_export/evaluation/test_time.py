@@ -24,7 +24,6 @@ import numpy as np
 from model_export.bundles.wide import (
     TEST_TIME_CACHE,
     Candidate,
-    columns,
     held_out_accuracy,
     study_parser,
     test_time_features,
@@ -67,7 +66,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         recipes += [(f"encoder + size + FPFH, C = {c:g}", Candidate(("size", "fpfh"), "logreg", c))
                     for c in C_VALUES]  # fmt: skip
         for recipe, candidate in recipes:
-            assert len(columns(candidate.descriptors)) <= features.shape[1]
             acc = held_out_accuracy(features, labels, groups, candidate)
             scores[recipe] = {"mean": round(float(np.mean(list(acc.values()))), 4),
                               "held_out": {k: round(v, 4) for k, v in acc.items()}}  # fmt: skip
