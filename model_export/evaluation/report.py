@@ -27,7 +27,7 @@ METHODS = {
     "wide_encoder": "Encoder alone, wide set",
     "wide_fpfh_size": "Size + FPFH alone, wide set",
     "ours": "Ours: pretrained k-NN encoder + SVM",
-    "default_recipe": "Default bundle's recipe: encoder + size + FPFH, logistic regression",
+    "default_recipe": "Default bundle's recipe (see above), fitted on the replicas",
     "fpfh": "FPFH (mean+std pooled) + SVM",
     "d2": "D2 shape distribution + SVM",
     "random_encoder": "Random-weights encoder + SVM",
@@ -152,6 +152,19 @@ def plot_confusions(
     return path
 
 
+def recipe_sentence(recipe: dict[str, Any] | None) -> str:
+    """' The default bundle's recipe: ...' as the evaluation ran it, or '' without one."""
+    if recipe is None:
+        return ""
+    draws = int(recipe.get("test_time_samples", 1))
+    turned = ", turned in even steps about the vertical" if recipe.get("test_time_turns") else ""
+    sampling = (f"the encoder's feature averaged over {draws} draws of the cloud{turned}"
+                if draws > 1 else "one draw of the cloud")  # fmt: skip
+    return (f" The default bundle's recipe, run through the same folds with its own C: the "
+            f"encoder + {' + '.join(recipe['descriptors']) or 'no descriptor'}, "
+            f"{recipe['model']} with C = {recipe['C']}, {sampling}.")  # fmt: skip
+
+
 def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: dict) -> Path:
     """reports/evaluation.md: what was measured on what, the tables and the pictures."""
     s = report["settings"]
@@ -175,7 +188,7 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
         f"{s['capture']['views_stride']}-th view; items per class "
         f"{s['items_per_class'] or 'all'}, configurations per item "
         f"{s['configs_per_item'] or 'all'}. Encoder: bundle `{report['bundle']['id']}` "
-        f"({report['bundle']['encoder_note']}).",
+        f"({report['bundle']['encoder_note']}).{recipe_sentence(report.get('default_recipe'))}",
         "",
         f"Compute: {c['workers']} worker process(es) on a 2-core CPU; this run took "
         f"{c['total_s']:.0f} s ({stages}), rendering {c['configurations_rendered_this_run']} "

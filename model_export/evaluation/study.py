@@ -82,7 +82,11 @@ def recipe_of(s: EvaluationSettings) -> dict[str, Any] | None:
     if s.recipe_bundle is None:
         return None
     manifest = json.loads((s.recipe_bundle / "bundle.json").read_text())
-    recipe: dict[str, Any] = manifest["provenance"]["classifier"]["recipe"]
+    recipe: dict[str, Any] = dict(manifest["provenance"]["classifier"]["recipe"])
+    # How the bundle draws the encoder's cloud (one draw when it names no test-time sampling).
+    prep = manifest["preprocessing"]
+    recipe["test_time_samples"] = int(prep.get("test_time_samples", 1))
+    recipe["test_time_turns"] = bool(prep.get("test_time_turns", False))
     return recipe
 
 
@@ -95,7 +99,9 @@ def features_of(fused: FusedSet, s: EvaluationSettings, encoder, prep) -> tuple[
     recipe = recipe_of(s)
     if recipe is not None:
         t = time.perf_counter()
-        described = replace(prep, descriptors=tuple(recipe["descriptors"]))
+        described = replace(prep, descriptors=tuple(recipe["descriptors"]),
+                            test_time_samples=recipe["test_time_samples"],
+                            test_time_turns=recipe["test_time_turns"])  # fmt: skip
         out["default_recipe"] = encoder_features(fused.clouds, encoder, described)
         seconds["default_recipe"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -222,6 +228,7 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         "numbers under 'paper' are from real ASUS Xtion data",
         "command": command,
         "bundle": {"id": bundle.bundle_id, "encoder_note": _encoder_note(bundle.manifest)},
+        "default_recipe": recipe_of(s),
         "settings": _settings_json(s),
         "counts": {
             n: _counts(labels[np.isin(datasets, src)], items[np.isin(datasets, src)])

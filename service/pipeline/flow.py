@@ -47,6 +47,8 @@ _POOL_LOCK = threading.Lock()
 
 
 def _segment_pool() -> ThreadPoolExecutor:
+    """The threads that segment a request's frames side by side, and describe its fused cloud
+    beside the encoder."""
     with _POOL_LOCK:
         if not _POOL:
             _POOL.append(ThreadPoolExecutor(SEGMENT_THREADS, thread_name_prefix="segment"))
@@ -356,14 +358,21 @@ def cloud_feature(
     """The classifier's input for a fused cloud: (M, 3) float32 metres -> (512 + D,) float32,
     the encoder's feature followed by the bundle's descriptors (D = 0 when it names none)."""
     timings = timings or Timings()
-    t = time.perf_counter()
-    feature = encoder_feature(points, encoder, preprocessing, timings)
-    t = time.perf_counter()
     if not preprocessing.descriptors:
-        return feature
-    extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)
-    timings.stage("describe", t)
+        return encoder_feature(points, encoder, preprocessing, timings)
+    # The descriptors (open3d) and the encoder (ONNX Runtime) both release the GIL, and neither
+    # reads what the other computes: the descriptors run on a pool thread beside the encoder.
+    described = _segment_pool().submit(_described, points, preprocessing)
+    feature = encoder_feature(points, encoder, preprocessing, timings)
+    extra, timings.ms["describe"] = described.result()
     return np.concatenate([feature, extra])
+
+
+def _described(points: np.ndarray, preprocessing: Preprocessing) -> tuple[np.ndarray, float]:
+    """The bundle's descriptors of a fused cloud, and the milliseconds they took."""
+    t = time.perf_counter()
+    extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)
+    return extra, round((time.perf_counter() - t) * 1000.0, 3)
 
 
 @dataclass(frozen=True)

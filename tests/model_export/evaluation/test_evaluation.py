@@ -198,3 +198,29 @@ def test_selection_takes_items_per_class_and_spreads_configurations_over_an_item
     shorts = [c for c in configs if c.item_id == "lp-shorts-0"]
     # Shorts have two lowest-point families of 20: a spread selection sees both.
     assert sorted(c.lowest_point for c in shorts) == [0, 1]
+
+
+def test_the_default_recipe_is_run_as_its_bundle_draws_the_cloud(tmp_path):
+    from dataclasses import replace
+
+    from model_export.evaluation.report import recipe_sentence
+    from model_export.evaluation.settings import EvaluationSettings
+    from model_export.evaluation.study import recipe_of
+
+    manifest = json.loads((REPO / "bundles" / "default" / "bundle.json").read_text())
+    shipped = manifest["preprocessing"]
+    recipe = recipe_of(EvaluationSettings(recipe_bundle=REPO / "bundles" / "default"))
+    assert recipe is not None
+    assert recipe["test_time_samples"] == shipped.get("test_time_samples", 1)
+    assert recipe["test_time_turns"] == shipped.get("test_time_turns", False)
+    assert recipe["C"] == manifest["provenance"]["classifier"]["recipe"]["C"]
+    # A bundle that names no test-time sampling is run on one draw, and the report says so.
+    for key in ("test_time_samples", "test_time_turns"):
+        manifest["preprocessing"].pop(key, None)
+    (tmp_path / "bundle.json").write_text(json.dumps(manifest))
+    one = recipe_of(replace(EvaluationSettings(), recipe_bundle=tmp_path))
+    assert one is not None and (one["test_time_samples"], one["test_time_turns"]) == (1, False)
+    assert "one draw of the cloud" in recipe_sentence(one)
+    four = {**one, "test_time_samples": 4, "test_time_turns": True}
+    assert "averaged over 4 draws of the cloud, turned" in recipe_sentence(four)
+    assert recipe_of(replace(EvaluationSettings(), recipe_bundle=None)) is None

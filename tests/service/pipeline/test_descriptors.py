@@ -69,15 +69,18 @@ def test_a_bundle_naming_descriptors_appends_them_after_the_encoder_feature(tiny
     from dataclasses import replace
 
     from service.bundle import load_bundle
-    from service.pipeline.flow import Preprocessing, cloud_feature
+    from service.pipeline.flow import Preprocessing, Timings, cloud_feature
 
     bundle = load_bundle(tiny_bundle, threads=1)
     prep = replace(bundle.preprocessing, descriptors=("size", "fpfh"))
     cloud = _sheet(0.4, 0.8, 5000).astype(np.float32)
     plain = cloud_feature(cloud, bundle.encoder, bundle.preprocessing)
-    full = cloud_feature(cloud, bundle.encoder, prep)
+    timings = Timings()
+    full = cloud_feature(cloud, bundle.encoder, prep, timings)
     assert plain.shape == (512,) and full.shape == (512 + 7 + SIZE_BANDS + 66,)
     assert np.array_equal(full[:512], plain)
-    assert np.allclose(full[512:], describe(cloud, ("size", "fpfh")))
+    # Described on a pool thread beside the encoder: the very bits of describing in turn.
+    assert np.array_equal(full[512:], describe(cloud, ("size", "fpfh")))
+    assert {"encode", "describe"} <= set(timings.ms)
     # The manifest stores the names as a JSON list; they come back as the same settings.
     assert Preprocessing.from_dict(json.loads(json.dumps(prep.to_dict()))) == prep
