@@ -240,7 +240,7 @@ def write_markdown(report: dict[str, Any], results: dict, path: Path, figures: d
                        f"{v['drop']:+.2f} |")  # fmt: skip
     b = report.get("default_bundle")
     if b:
-        out += ["", "## The default bundle", "", _bundle_text(b)]
+        out += ["", "## The evaluated bundle (the paper bundle, rewritten)", "", _bundle_text(b)]
         checks = b["checks"]
         if checks:
             out += ["", "Garments the SVM never saw (extra sets: other seeds, 36 views a turn, "

@@ -35,7 +35,7 @@ from service.pipeline.encoder import FEATURE_DIM
 
 # name: (draws, turned)
 VARIANTS: dict[str, tuple[int, bool]] = {
-    "one draw (as shipped)": (1, False),
+    "one draw (the paper bundle; the default until 2026-12-18)": (1, False),
     "4 draws": (4, False),
     "4 draws, turned": (4, True),
 }

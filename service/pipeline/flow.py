@@ -48,7 +48,8 @@ _POOL_LOCK = threading.Lock()
 
 def _segment_pool() -> ThreadPoolExecutor:
     """The threads that segment a request's frames side by side, and describe its fused cloud
-    beside the encoder."""
+    beside the encoder. Callers wait on what they submit, so nothing running on these threads
+    may submit to them."""
     with _POOL_LOCK:
         if not _POOL:
             _POOL.append(ThreadPoolExecutor(SEGMENT_THREADS, thread_name_prefix="segment"))
