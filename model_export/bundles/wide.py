@@ -258,14 +258,23 @@ def test_time_features(
     return features
 
 
+def draws_text(samples: int, turns: bool) -> str:
+    """How a bundle draws the encoder's cloud, in words (`Preprocessing.test_time_samples`,
+    `test_time_turns`)."""
+    if samples == 1 and not turns:
+        return "one draw of the cloud"
+    turned = ", turned each by its share of a turn about the vertical" if turns else ""
+    return f"the encoder's feature averaged over {samples} draws of the cloud{turned}"
+
+
 def test_time_text(prep: Any) -> str:
     """The provenance's words for a bundle's test-time sampling ('' for one draw)."""
     if prep.test_time_samples == 1 and not prep.test_time_turns:
         return ""
-    turned = ", each turned by its share of a turn about the vertical"
-    turned = turned if prep.test_time_turns else ""
-    return (f"; the encoder's feature averaged over {prep.test_time_samples} draws of the "
-            f"cloud{turned} (model_export.evaluation.test_time)")  # fmt: skip
+    return (
+        f"; {draws_text(prep.test_time_samples, prep.test_time_turns)} "
+        "(model_export.evaluation.test_time)"
+    )
 
 
 def previous_stopping_rule(path: Path) -> dict[str, Any] | None:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from model_export.bundles.wide import draws_text
 from model_export.evaluation.protocol import ProtocolResult
 from model_export.garments.hanging import GARMENT_CLASSES
 
@@ -156,10 +157,8 @@ def recipe_sentence(recipe: dict[str, Any] | None) -> str:
     """' The default bundle's recipe: ...' as the evaluation ran it, or '' without one."""
     if recipe is None:
         return ""
-    draws = int(recipe.get("test_time_samples", 1))
-    turned = ", turned in even steps about the vertical" if recipe.get("test_time_turns") else ""
-    sampling = (f"the encoder's feature averaged over {draws} draws of the cloud{turned}"
-                if draws > 1 else "one draw of the cloud")  # fmt: skip
+    sampling = draws_text(int(recipe.get("test_time_samples", 1)),
+                          bool(recipe.get("test_time_turns", False)))  # fmt: skip
     return (f" The default bundle's recipe, run through the same folds with its own C: the "
             f"encoder + {' + '.join(recipe['descriptors']) or 'no descriptor'}, "
             f"{recipe['model']} with C = {recipe['C']}, {sampling}.")  # fmt: skip

@@ -90,13 +90,15 @@ def recipe_of(s: EvaluationSettings) -> dict[str, Any] | None:
     return recipe
 
 
-def features_of(fused: FusedSet, s: EvaluationSettings, encoder, prep) -> tuple[dict, dict]:
-    """Every method's (S, D) features, and the seconds per configuration each took."""
+def features_of(
+    fused: FusedSet, s: EvaluationSettings, encoder, prep, recipe: dict[str, Any] | None
+) -> tuple[dict, dict]:
+    """Every method's (S, D) features (the recipe's, `recipe_of`, when there is one), and the
+    seconds per configuration each took."""
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     out = {"ours": encoder_features(fused.clouds, encoder, prep)}
     seconds["ours"] = time.perf_counter() - t
-    recipe = recipe_of(s)
     if recipe is not None:
         t = time.perf_counter()
         described = replace(prep, descriptors=tuple(recipe["descriptors"]),
@@ -184,13 +186,14 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
     rendered = sum(not cache_entry(cache_dir, c).exists() for c in configs)
     fused = fuse_all(configs, s.replicas_root, s.capture, prep, s.cache_root, s.workers)
     lap("render_and_fuse")
-    features, feature_s = features_of(fused, s, bundle.encoder, prep)
+    recipe = recipe_of(s)
+    features, feature_s = features_of(fused, s, bundle.encoder, prep, recipe)
     lap("features")
     datasets = np.array([c.dataset for c in fused.configs])
     labels, items = fused.labels, fused.items
 
     results, calibrations = svm_protocols(features, labels, items, datasets, s.workers,
-                                          recipe_of(s))  # fmt: skip
+                                          recipe)  # fmt: skip
     lap("svm_protocols_and_calibration")
     svm_s = stages["svm_protocols_and_calibration"]
     cnn_cost = []
@@ -228,7 +231,7 @@ def evaluate(s: EvaluationSettings, command: str) -> dict[str, Any]:
         "numbers under 'paper' are from real ASUS Xtion data",
         "command": command,
         "bundle": {"id": bundle.bundle_id, "encoder_note": _encoder_note(bundle.manifest)},
-        "default_recipe": recipe_of(s),
+        "default_recipe": recipe,
         "settings": _settings_json(s),
         "counts": {
             n: _counts(labels[np.isin(datasets, src)], items[np.isin(datasets, src)])

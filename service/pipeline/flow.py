@@ -363,17 +363,21 @@ def cloud_feature(
         return encoder_feature(points, encoder, preprocessing, timings)
     # The descriptors (open3d) and the encoder (ONNX Runtime) both release the GIL, and neither
     # reads what the other computes: the descriptors run on a pool thread beside the encoder.
-    described = _segment_pool().submit(_described, points, preprocessing)
+    # Its stage is timed apart and added after the encoder's, so the stages keep their order.
+    side = Timings()
+    described = _segment_pool().submit(_described, points, preprocessing, side)
     feature = encoder_feature(points, encoder, preprocessing, timings)
-    extra, timings.ms["describe"] = described.result()
+    extra = described.result()
+    timings.ms.update(side.ms)
     return np.concatenate([feature, extra])
 
 
-def _described(points: np.ndarray, preprocessing: Preprocessing) -> tuple[np.ndarray, float]:
-    """The bundle's descriptors of a fused cloud, and the milliseconds they took."""
+def _described(points: np.ndarray, preprocessing: Preprocessing, timings: Timings) -> np.ndarray:
+    """The bundle's descriptors of a fused cloud, timed as the stage `describe`."""
     t = time.perf_counter()
     extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)
-    return extra, round((time.perf_counter() - t) * 1000.0, 3)
+    timings.stage("describe", t)
+    return extra
 
 
 @dataclass(frozen=True)
