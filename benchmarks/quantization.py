@@ -2,35 +2,36 @@
 
     python benchmarks/quantization.py [--repeats 200] [--shards N]
 
-Quantises `bundles/paper/encoder.onnx` (the default bundle's encoder) with ONNX Runtime's
-`quantize_dynamic` (int8 weights, activations quantised per batch at run time) and measures:
+Quantises `bundles/paper/encoder.onnx` (the float32 encoder; the default bundle ships its int8
+quantisation since the replicas showed no change, reports/quantization_replicas.md) with ONNX
+Runtime's `quantize_dynamic` (`model_export.training.quantize`: int8 weights, activations
+quantised per batch at run time) and measures:
 - the time of one cloud through ONNX Runtime (2 intra-op threads, all graph optimisations) for
   both encoders, median of `--repeats`, on the network input of the sample capture;
 - how far the features move (relative L2 distance, on the wide set's clouds);
 - the default recipe (encoder + size + FPFH, logistic regression at the bundle's C) scored by
   leave one wide-set group out on each encoder's features (synthetic data; the replicas'
   fused clouds are not cached here).
-Writes reports/quantization.json. The issue-12 rule: adopt int8 only if accuracy is unchanged
-within noise.
+Writes reports/quantization.json. The issue-12 rule (adopt int8 only if accuracy on the replicas
+is unchanged within noise) is run by `python -m model_export.evaluation.quantization`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
-from onnxruntime.quantization import QuantType, quantize_dynamic
 
 from model_export.bundles.wide import Candidate, held_out_accuracy, wide_features
 from model_export.datasets.wide_set import family_groups
+from model_export.evaluation.quantization import median_ms
 from model_export.sensor.upload import read_wire
-from service.bundle import load_bundle
+from model_export.training.quantize import quantize_encoder
+from service.bundle import load_bundle, sha256_file
 from service.pipeline.flow import fuse_capture, network_input
 
 REPO = Path(__file__).resolve().parent.parent
@@ -43,14 +44,7 @@ def cloud_ms(path: Path, points: np.ndarray, knn: np.ndarray, repeats: int) -> f
     session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     names = [i.name for i in session.get_inputs()]
     feed = dict(zip(names, (points[None], knn[None]), strict=True))
-    for _ in range(10):
-        session.run(None, feed)
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        session.run(None, feed)
-        times.append((time.perf_counter() - t) * 1000)
-    return statistics.median(times)
+    return median_ms(lambda: session.run(None, feed), repeats, warmup=10)
 
 
 def main() -> None:
@@ -62,9 +56,7 @@ def main() -> None:
     paper = REPO / "bundles" / "paper"
     fp32 = paper / "encoder.onnx"
     cache = REPO / "data" / "cache" / "quantization"
-    cache.mkdir(parents=True, exist_ok=True)
-    int8 = cache / "encoder_int8.onnx"
-    quantize_dynamic(str(fp32), str(int8), weight_type=QuantType.QInt8)
+    int8 = quantize_encoder(fp32, cache / f"encoder_int8_{sha256_file(fp32)[:12]}.onnx")
     bundle = load_bundle(paper, threads=1)
     points = fuse_capture(read_wire(REPO / "samples" / "capture"), bundle.preprocessing)
     sampled, knn = network_input(points, bundle.preprocessing)

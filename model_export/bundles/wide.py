@@ -45,6 +45,7 @@ from model_export.bundles.svm import linear_svm
 from model_export.bundles.write import write_bundle
 from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
 from model_export.garments.hanging import GARMENT_CLASSES
+from model_export.training.quantize import quantize_encoder
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.descriptors import DESCRIPTORS, SIZE_BANDS
 from service.pipeline.encoder import FEATURE_DIM
@@ -66,6 +67,12 @@ WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
 WIDE_ROOT = Path("data/wide_set")
 FEATURE_CACHE = Path("data/cache/wide_features")
 TEST_TIME_CACHE = Path("data/cache/test_time")
+QUANTIZED_CACHE = Path("data/cache/quantization")
+QUANTIZED_TEXT = (
+    "int8 dynamic quantisation of the paper bundle's float32 encoder (onnxruntime "
+    "quantize_dynamic, QInt8 weights; model_export.training.quantize), adopted by the issue-12 "
+    "rule on the replicas (reports/quantization_replicas.md)"
+)
 
 Split = tuple[np.ndarray, np.ndarray]
 
@@ -333,14 +340,27 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         action="store_true",
         help="each draw turned by its share of a turn (Preprocessing.test_time_turns)",
     )
+    ap.add_argument(
+        "--quantize",
+        action="store_true",
+        help="ship the encoder int8 dynamically quantised (model_export.training.quantize), "
+        "its features the ones fitted on",
+    )
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
+    # The descriptors do not depend on the encoder: the float32 encoder's cached rows give
+    # them, and the served encoder's own features replace the encoder's columns below.
     features, tags, full_prep = wide_features(a.wide, encoder_path, a.cache, a.workers)
-    if a.test_time_samples > 1 or a.test_time_turns:
+    served = encoder_path
+    if a.quantize:
+        served = quantize_encoder(
+            encoder_path, QUANTIZED_CACHE / f"encoder_int8_{sha256_file(encoder_path)[:12]}.onnx"
+        )
+    if served != encoder_path or a.test_time_samples > 1 or a.test_time_turns:
         features = features.copy()
         features[:, :FEATURE_DIM] = test_time_features(
-            a.wide, encoder_path, full_prep, a.test_time_samples, a.test_time_turns,
+            a.wide, served, full_prep, a.test_time_samples, a.test_time_turns,
             TEST_TIME_CACHE, None, a.workers)  # fmt: skip
         full_prep = replace(full_prep, test_time_samples=a.test_time_samples,
                             test_time_turns=a.test_time_turns)  # fmt: skip
@@ -371,8 +391,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     provenance = {
         "what": "default bundle: the paper bundle's pretrained encoder, frozen, with descriptors "
         f"{list(chosen.descriptors)} and a {chosen.model} fitted on the wide training set, chosen "
-        "by leave-one-family-out accuracy (model_export.bundles.wide)" + test_time_text(full_prep),
-        "encoder": {**paper["provenance"]["encoder"], "from_bundle": str(a.encoder_bundle)},
+        "by leave-one-family-out accuracy (model_export.bundles.wide)"
+        + test_time_text(full_prep)
+        + ("; the encoder int8 quantised" if a.quantize else ""),
+        "encoder": {
+            **paper["provenance"]["encoder"],
+            "from_bundle": str(a.encoder_bundle),
+            **(
+                {"quantized": QUANTIZED_TEXT, "float32_sha256": sha256_file(encoder_path)}
+                if a.quantize
+                else {}
+            ),
+        },
         "classifier": {
             "data": "synthetic: the wide training set (model_export.datasets.wide_set): sewn "
             "patterns of the wide ranges, 3-D rest shapes, XPBD and mass-spring cloth, the "
@@ -397,7 +427,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         },
     }
     kept_rule = previous_stopping_rule(a.out / "bundle.json")
-    write_bundle(a.out, encoder_path, estimator, prep, provenance, "default", GARMENT_CLASSES)
+    write_bundle(a.out, served, estimator, prep, provenance, "default", GARMENT_CLASSES)
     if kept_rule is not None:  # a rule of turn coverage only: it outlives the classifier
         manifest = json.loads((a.out / "bundle.json").read_text())
         manifest["stopping_rule"] = kept_rule

@@ -128,8 +128,9 @@ def predict(
         if method not in features:
             features[method] = _features(method, entries, paper)
         x = features[method]
-    elif method == "default_bundle" and _own_draws(bundles[method], paper):
-        # a default bundle that averages draws (test-time sampling) computes its own features
+    elif method == "default_bundle" and _own_features(bundles[method], paper):
+        # a default bundle that averages draws (test-time sampling) or has an encoder of its
+        # own (quantised) computes its own features
         if "default" not in features:
             features["default"] = _features("full", entries, bundles[method])
         x = features["default"][:, columns(bundles[method].preprocessing.descriptors)]
@@ -148,10 +149,12 @@ def predict(
     return np.array(classifier.classes)[proba.argmax(1)], proba
 
 
-def _own_draws(bundle: Bundle, paper: Bundle) -> bool:
-    """Whether `bundle` draws the encoder's input otherwise than the paper bundle."""
+def _own_features(bundle: Bundle, paper: Bundle) -> bool:
+    """Whether `bundle` draws the encoder's input or encodes it otherwise than the paper
+    bundle (another encoder file: the manifests' sha256 differ)."""
     mine, theirs = bundle.preprocessing, paper.preprocessing
-    return (mine.test_time_samples, mine.test_time_turns) != (
+    encoders = (bundle.manifest["files"]["encoder.onnx"], paper.manifest["files"]["encoder.onnx"])
+    return encoders[0] != encoders[1] or (mine.test_time_samples, mine.test_time_turns) != (
         theirs.test_time_samples, theirs.test_time_turns)  # fmt: skip
 
 
@@ -404,10 +407,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     default, paper = bundles["default_bundle"], bundles["paper_bundle"]
     shared = replace(default.preprocessing, descriptors=(), test_time_samples=1,
                      test_time_turns=False)  # fmt: skip
-    if shared != paper.preprocessing or (
-        default.manifest["files"]["encoder.onnx"] != paper.manifest["files"]["encoder.onnx"]
-    ):
-        raise SystemExit("the two bundles must share the encoder and the fusion settings")
+    # The captures are fused once, so the bundles must fuse alike; the default bundle may
+    # draw and encode otherwise (`_own_features`).
+    if shared != paper.preprocessing:
+        raise SystemExit("the two bundles must share the fusion settings")
     sizes = REDUCED if a.reduced else FULL
     entries = build(cases(sizes, a.foreign), paper.preprocessing, a.cache, a.workers, a.foreign)
     wide = None

@@ -103,6 +103,20 @@ def leave_one_garment_out(
     grid : the C values the inner leave-one-out chooses from (one value: no inner search).
     model : an untrained classifier for a C (None: the paper's linear SVM).
     """
+    truths, predictions, chosen = held_out_predictions(features, labels, items, grid, model)
+    return score_folds(classes, truths, predictions, chosen)
+
+
+def held_out_predictions(
+    features: np.ndarray,
+    labels: np.ndarray,
+    items: np.ndarray,
+    grid: tuple[float, ...] = C_GRID,
+    model: Callable[[float], Any] | None = None,
+) -> tuple[list[np.ndarray], list[np.ndarray], tuple[float, ...]]:
+    """The protocol's folds, before pooling: per fold the held-out truths and predictions
+    (in `protocol_folds` order, configurations in their order within a fold), and the C
+    chosen in each. Arguments as `leave_one_garment_out`."""
     make = model or linear_svm
     truths, predictions, chosen = [], [], []
     for test in protocol_folds(labels, items):
@@ -115,4 +129,4 @@ def leave_one_garment_out(
         chosen.append(C)
         predictions.append(make(C).fit(features[train], labels[train]).predict(features[test]))
         truths.append(labels[test])
-    return score_folds(classes, truths, predictions, tuple(chosen))
+    return truths, predictions, tuple(chosen)

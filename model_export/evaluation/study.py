@@ -90,21 +90,31 @@ def recipe_of(s: EvaluationSettings) -> dict[str, Any] | None:
     return recipe
 
 
+def recipe_preprocessing(prep: Any, recipe: dict[str, Any]) -> Any:
+    """The evaluated bundle's preprocessing, drawing and describing the cloud as the recipe
+    bundle does (`recipe_of`)."""
+    return replace(prep, descriptors=tuple(recipe["descriptors"]),
+                   test_time_samples=recipe["test_time_samples"],
+                   test_time_turns=recipe["test_time_turns"])  # fmt: skip
+
+
 def features_of(
     fused: FusedSet, s: EvaluationSettings, encoder, prep, recipe: dict[str, Any] | None
 ) -> tuple[dict, dict]:
-    """Every method's (S, D) features (the recipe's, `recipe_of`, when there is one), and the
-    seconds per configuration each took."""
+    """Every method's (S, D) features (the recipe's, `recipe_of`, when there is one: with the
+    recipe bundle's own encoder, which may be the evaluated one quantised), and the seconds per
+    configuration each took."""
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     out = {"ours": encoder_features(fused.clouds, encoder, prep)}
     seconds["ours"] = time.perf_counter() - t
     if recipe is not None:
+        assert s.recipe_bundle is not None  # recipe_of read it
         t = time.perf_counter()
-        described = replace(prep, descriptors=tuple(recipe["descriptors"]),
-                            test_time_samples=recipe["test_time_samples"],
-                            test_time_turns=recipe["test_time_turns"])  # fmt: skip
-        out["default_recipe"] = encoder_features(fused.clouds, encoder, described)
+        served = load_bundle(s.recipe_bundle, threads=1).encoder  # sha256 checked
+        out["default_recipe"] = encoder_features(
+            fused.clouds, served, recipe_preprocessing(prep, recipe)
+        )
         seconds["default_recipe"] = time.perf_counter() - t
     t = time.perf_counter()
     out.update(handcrafted_features(fused.clouds, prep))
