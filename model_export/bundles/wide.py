@@ -70,8 +70,9 @@ TEST_TIME_CACHE = Path("data/cache/test_time")
 QUANTIZED_CACHE = Path("data/cache/quantization")
 QUANTIZED_TEXT = (
     "int8 dynamic quantisation of the paper bundle's float32 encoder (onnxruntime "
-    "quantize_dynamic, QInt8 weights; model_export.training.quantize), adopted by the issue-12 "
-    "rule on the replicas (reports/quantization_replicas.md)"
+    "quantize_dynamic, QInt8 weights; model_export.training.quantize); the issue-12 check on "
+    "the replicas: python -m model_export.evaluation.quantization "
+    "(reports/quantization_replicas.md)"
 )
 
 Split = tuple[np.ndarray, np.ndarray]
