@@ -30,8 +30,8 @@ from model_export.bundles.wide import Candidate, held_out_accuracy, wide_feature
 from model_export.datasets.wide_set import family_groups
 from model_export.evaluation.quantization import median_ms
 from model_export.sensor.upload import read_wire
-from model_export.training.quantize import quantize_encoder
-from service.bundle import load_bundle, sha256_file
+from model_export.training.quantize import QUANTIZED_CACHE, quantized
+from service.bundle import load_bundle
 from service.pipeline.flow import fuse_capture, network_input
 
 REPO = Path(__file__).resolve().parent.parent
@@ -55,8 +55,7 @@ def main() -> None:
     a = ap.parse_args()
     paper = REPO / "bundles" / "paper"
     fp32 = paper / "encoder.onnx"
-    cache = REPO / "data" / "cache" / "quantization"
-    int8 = quantize_encoder(fp32, cache / f"encoder_int8_{sha256_file(fp32)[:12]}.onnx")
+    int8 = quantized(fp32, REPO / QUANTIZED_CACHE)
     bundle = load_bundle(paper, threads=1)
     points = fuse_capture(read_wire(REPO / "samples" / "capture"), bundle.preprocessing)
     sampled, knn = network_input(points, bundle.preprocessing)

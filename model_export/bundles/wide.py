@@ -45,7 +45,7 @@ from model_export.bundles.svm import linear_svm
 from model_export.bundles.write import write_bundle
 from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
 from model_export.garments.hanging import GARMENT_CLASSES
-from model_export.training.quantize import quantize_encoder
+from model_export.training.quantize import quantized
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.descriptors import DESCRIPTORS, SIZE_BANDS
 from service.pipeline.encoder import FEATURE_DIM
@@ -67,7 +67,6 @@ WIDTH = {"size": 7 + SIZE_BANDS, "fpfh": 66}
 WIDE_ROOT = Path("data/wide_set")
 FEATURE_CACHE = Path("data/cache/wide_features")
 TEST_TIME_CACHE = Path("data/cache/test_time")
-QUANTIZED_CACHE = Path("data/cache/quantization")
 QUANTIZED_TEXT = (
     "int8 dynamic quantisation of the paper bundle's float32 encoder (onnxruntime "
     "quantize_dynamic, QInt8 weights; model_export.training.quantize); the issue-12 check on "
@@ -355,9 +354,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     features, tags, full_prep = wide_features(a.wide, encoder_path, a.cache, a.workers)
     served = encoder_path
     if a.quantize:
-        served = quantize_encoder(
-            encoder_path, QUANTIZED_CACHE / f"encoder_int8_{sha256_file(encoder_path)[:12]}.onnx"
-        )
+        served = quantized(encoder_path)
     if served != encoder_path or a.test_time_samples > 1 or a.test_time_turns:
         features = features.copy()
         features[:, :FEATURE_DIM] = test_time_features(

@@ -44,7 +44,7 @@ from model_export.evaluation.study import (
 )
 from model_export.garments.hanging import GARMENT_CLASSES
 from model_export.sensor.upload import read_wire
-from model_export.training.quantize import quantize_encoder
+from model_export.training.quantize import QUANTIZED_CACHE, quantized
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.encoder import OnnxEncoder
 from service.pipeline.flow import fuse_capture, network_input
@@ -195,14 +195,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="the float32 encoder (the default bundle's is its copy)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--out", type=Path, default=Path("reports/quantization_replicas.json"))
-    ap.add_argument("--cache", type=Path, default=Path("data/cache/quantization"))
+    ap.add_argument("--cache", type=Path, default=QUANTIZED_CACHE)
     a = ap.parse_args(argv)
     started = time.perf_counter()
     s = EvaluationSettings(workers=a.workers)
     prep = load_bundle(s.bundle_dir, threads=1).preprocessing
     recipe = recipe_of(s)
     assert recipe is not None, "EvaluationSettings names the default bundle as its recipe"
-    int8 = quantize_encoder(a.encoder, a.cache / f"encoder_int8_{sha256_file(a.encoder)[:12]}.onnx")
+    int8 = quantized(a.encoder, a.cache)
     configs = [c for d in DATASETS for c in selected(s, d, None)]
     fused = fuse_all(configs, s.replicas_root, s.capture, prep, s.cache_root, s.workers)
     described = recipe_preprocessing(prep, recipe)

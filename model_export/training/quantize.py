@@ -14,6 +14,11 @@ from pathlib import Path
 
 from onnxruntime.quantization import QuantType, quantize_dynamic
 
+from service.bundle import sha256_file
+
+# Where every command that needs the int8 encoder writes it, named by the float32 file's hash.
+QUANTIZED_CACHE = Path("data/cache/quantization")
+
 
 def quantize_encoder(src: Path, dst: Path) -> Path:
     """Write the int8 dynamically quantised `src` (float32 ONNX encoder) to `dst`."""
@@ -28,3 +33,8 @@ def quantize_encoder(src: Path, dst: Path) -> Path:
     finally:
         root.setLevel(level)
     return dst
+
+
+def quantized(src: Path, cache: Path = QUANTIZED_CACHE) -> Path:
+    """`quantize_encoder` of `src` into `cache`, named by the float32 file's hash."""
+    return quantize_encoder(src, cache / f"encoder_int8_{sha256_file(src)[:12]}.onnx")
