@@ -51,6 +51,7 @@ from service.pipeline.flow import Preprocessing, fuse_capture, segment_and_cut, 
 from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_poses
 from service.pipeline.segment import Crop
 from service.pipeline.support import cut_support, find_support_planes
+from service.runtime import hold_blas_to_one_thread
 
 REPO = Path(__file__).resolve().parent.parent
 VIEWS = (36, 90)
@@ -172,6 +173,7 @@ def main() -> None:
     ap.add_argument("--bundle", type=Path, default=REPO / "bundles" / "default")
     a = ap.parse_args()
     bundle = load_bundle(a.bundle, threads=2)
+    hold_blas_to_one_thread()  # the in-process comparisons run as the service does
     captures = {n: scene_capture(n) for n in VIEWS}
     report: dict = {"command": "python benchmarks/scene_latency.py " + " ".join(sys.argv[1:]),
                     "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),

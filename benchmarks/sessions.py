@@ -130,7 +130,7 @@ def markdown(r: dict) -> str:
         lines.append(
             f"| {name} | {pv[0]['server_ms_p50']:.0f} ms | {pv[9]['server_ms_p50']:.0f} ms | "
             f"{pv[-1]['server_ms_p50']:.0f} ms | {e['one_shot_server_ms_p50']:.0f} ms | "
-            f"{e['held_mb_at_end']} MB | {e['first_settled_at_view']} | "
+            f"{e['held_mb_at_end']} MB | {e['first_settled_at_view'] or 'not settled'} | "
             f"{e['last_answer_equals_one_shot']} |"
         )
     lines += ["", "Server time per answer (ms). Each answer segments its new frame and fuses every "

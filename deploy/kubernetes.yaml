@@ -35,8 +35,9 @@ spec:
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
           resources:
-            # Memory from the measured RSS under 10 clients (benchmarks/soak.py, reports/soak.json):
-            # at most 728 MiB after the warm-up, peak 763 MiB; the limit leaves 1.7x the peak.
+            # Memory from the measured RSS (benchmarks/soak.py): 10 clients for 5 min, at most
+            # 714 MiB after the warm-up, peak 714 (reports/soak.json); 4 clients for 2 min, peak
+            # 755 (reports/soak_4clients.json). The limit leaves 1.7x the peak.
             requests: {cpu: "2", memory: 768Mi}
             limits: {cpu: "2", memory: 1280Mi}
           livenessProbe:

@@ -18,6 +18,7 @@ from service.api.middleware import BodyLimitMiddleware, RequestRecordMiddleware
 from service.api.openapi import install_openapi
 from service.bundle import load_bundle
 from service.errors import BundleError
+from service.runtime import hold_blas_to_one_thread
 from service.settings import Settings
 from service.warmup import warm_up
 
@@ -38,6 +39,7 @@ async def _sweep_sessions(store: sessions.SessionStore, metrics: Metrics) -> Non
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the bundle is loaded and verified when the app starts."""
     settings = settings or Settings()
+    hold_blas_to_one_thread()  # here, not in the lifespan: on the caller's (main) thread
     state = ModelState(slots=threading.BoundedSemaphore(settings.max_concurrent_requests),
                        max_queued=settings.max_queued_requests,
                        queue_wait_s=settings.queue_wait_s)  # fmt: skip

@@ -22,13 +22,13 @@ from service.pipeline.fusion import FusionConfig, fuse_crops, gravity_frame_pose
 from service.pipeline.neighbours import knn_indices
 from service.pipeline.refine import RefineReport, RefineSettings, refine_poses
 from service.pipeline.sampling import sample_cloud
-from service.pipeline.segment import Crop, PointTest, Region, segment_frame_tested
+from service.pipeline.segment import Crop, PlaneCut, Region, segment_frame_tested
 from service.pipeline.support import (
     Plane,
     SupportSettings,
     cut_support,
     find_support_planes,
-    off_support,
+    plane_rows,
     pooled_frames,
     search_support_planes,
 )
@@ -163,17 +163,17 @@ def fuse_capture(
 
 
 def _segment_frames(
-    capture: Capture, region: Region, which: list[int], test: PointTest | None = None
+    capture: Capture, region: Region, which: list[int], cut: PlaneCut | None = None
 ) -> list[tuple[Crop | None, bool]]:
     """`segment.segment_frame_tested` of the frames `which`, in that order."""
 
     def one(i: int) -> tuple[Crop | None, bool]:
         return segment_frame_tested(capture.frame_m(i), capture.intrinsics,
                                     capture.T_world_camera[i], capture.T_world_gripper[i],
-                                    region, test)  # fmt: skip
+                                    region, cut)  # fmt: skip
 
-    # Frames are independent until integration: both cores segment them (numpy releases the
-    # GIL in its array work), in order, each frame the same bits as alone.
+    # Frames are independent until integration: both cores segment them (the compiled pass
+    # releases the GIL), in order, each frame the same bits as alone.
     if len(which) >= SEGMENT_IN_PARALLEL_FROM:
         return list(_segment_pool().map(one, which))
     return [one(i) for i in which]
@@ -232,13 +232,13 @@ def segment_and_cut(
     if planes is not None:
         found = planes
 
-        def test(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarray) -> np.ndarray:
-            return off_support(dx, dy, dz, origin, found, margin)
+        def cut(origin: np.ndarray) -> np.ndarray:
+            return plane_rows(found, origin, margin)
 
         t_rest = time.perf_counter()
         pooled = set(picks)
         rest = [i for i in range(n) if i not in pooled]
-        tested = dict(zip(rest, _segment_frames(capture, region, rest, test if found else None),
+        tested = dict(zip(rest, _segment_frames(capture, region, rest, cut if found else None),
                           strict=True))  # fmt: skip
         for i, (crop, _) in zip(picks, first, strict=True):
             tested[i] = (cut_support(crop, found, margin), True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from service.errors import InvalidCapture
@@ -13,14 +14,14 @@ from service.pipeline.capture import Intrinsics
 MAX_RADIUS_M = 1.0
 MAX_BOTTOM_M = 2.5
 MAX_TOP_M = 0.5
-# Below this share of the crop in depth range, the in-range pixels are gathered before the
-# region test; above it the test runs on the whole crop. Both compute the same numbers.
-GATHER_BELOW = 0.5
 
-# A further test of a frame's points: (dx, dy, dz) float32 metres about the gripper, and the
-# gripper's (3,) float64 world position -> bool mask of those to keep (the support planes' cut,
-# `support.off_support`).
-PointTest = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+# The support planes' cut of a frame's points (`support.plane_rows`): the gripper's (3,) float64
+# world position -> (P, 6) float32 rows (n_x, n_y, n_z, shift, band, horizontal) of the planes
+# about it; a point at (dx, dy, dz) from the gripper has the height
+# (n_x * dx + n_y * dy) + (n_z * dz + shift) above a plane and is kept when that is above the
+# band (its absolute value, for a horizontal plane that is not the floor).
+PlaneCut = Callable[[np.ndarray], np.ndarray]
+NO_PLANES = np.zeros((0, 6), dtype=np.float32)
 
 
 @dataclass(frozen=True)
@@ -109,6 +110,79 @@ def _pixel_box(
     return u0, v0, u1, v1, z_near, z_far
 
 
+@numba.njit(nogil=True, cache=False)
+def _region_pixels(
+    depth: np.ndarray,
+    box: np.ndarray,
+    ray_x: np.ndarray,
+    ray_y: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    bounds: np.ndarray,
+    planes: np.ndarray,
+    masked: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """One pass over the crop `depth[v0:v1, u0:u1]` (box: int64 u0, v0, u1, v1): its pixels
+    inside the region and off every plane, in row-major order. All arithmetic is float32, one
+    pixel at a time in the order numpy's whole-array expressions take
+    (`z * (R[i, 0] * ray_x + (R[i, 1] * ray_y + R[i, 2])) + t[i]`, and `support.off_support`'s
+    heights), with no fused multiply-add, so the numpy forms give the same bits (tested).
+    Compiled, it releases the GIL.
+
+    bounds : float32 (z_near, z_far, radius^2, top, -bottom, gripper ball radius^2).
+    planes : (P, 6) float32, `PlaneCut`'s rows.
+
+    Writes the kept pixels' depths into `masked` ((v1 - v0, u1 - u0) float32 zeros); returns
+    rows, cols (K,) int64 in the crop, points (K, 3) float32 about the gripper, and how many
+    pixels were in the region before the cut.
+    """
+    z_near, z_far, radius2, top, bottom, ball2 = bounds
+    u0, v0, u1, v1 = box
+    h, w = v1 - v0, u1 - u0
+    n_planes = planes.shape[0]
+    rows = np.empty(h * w, np.int64)
+    cols = np.empty(h * w, np.int64)
+    points = np.empty((h * w, 3), np.float32)
+    n = 0
+    n_region = 0
+    for v in range(h):
+        row_x = R[0, 1] * ray_y[v] + R[0, 2]
+        row_y = R[1, 1] * ray_y[v] + R[1, 2]
+        row_z = R[2, 1] * ray_y[v] + R[2, 2]
+        for u in range(w):
+            z = depth[v0 + v, u0 + u]
+            if not (z >= z_near and z <= z_far):
+                continue
+            dx = z * (R[0, 0] * ray_x[u] + row_x) + t[0]
+            dy = z * (R[1, 0] * ray_x[u] + row_y) + t[1]
+            dz = z * (R[2, 0] * ray_x[u] + row_z) + t[2]
+            radial2 = dx * dx + dy * dy
+            if not (
+                radial2 <= radius2 and dz <= top and dz >= bottom and radial2 + dz * dz > ball2
+            ):
+                continue
+            n_region += 1
+            off = True
+            for j in range(n_planes):
+                height = (planes[j, 0] * dx + planes[j, 1] * dy) + (
+                    planes[j, 2] * dz + planes[j, 3]
+                )
+                if planes[j, 5] > 0:
+                    height = abs(height)
+                if not height > planes[j, 4]:
+                    off = False
+                    break
+            if off:
+                rows[n] = v
+                cols[n] = u
+                points[n, 0] = dx
+                points[n, 1] = dy
+                points[n, 2] = dz
+                masked[v, u] = z
+                n += 1
+    return rows[:n].copy(), cols[:n].copy(), points[:n].copy(), n_region
+
+
 def segment_frame(
     depth_m: np.ndarray,
     intrinsics: Intrinsics,
@@ -140,19 +214,17 @@ def segment_frame_tested(
     T_world_camera: np.ndarray,
     T_world_gripper: np.ndarray,
     region: Region,
-    test: PointTest | None = None,
+    cut: PlaneCut | None = None,
 ) -> tuple[Crop | None, bool]:
-    """`segment_frame` with a further test of the region's points (the support planes' cut)
-    in the same call, before the crop is built: the crop holds the pixels that pass both, the
-    same bits as applying the test to `segment_frame`'s crop afterwards. Also says whether any
-    valid pixel fell in the region before the test (whether `segment_frame` would have kept a
-    crop)."""
+    """`segment_frame` with the support planes' cut of the region's points in the same pass,
+    before the crop is built: the crop holds the pixels that pass both, the same bits as
+    `support.cut_support` of `segment_frame`'s crop afterwards. Also says whether any valid
+    pixel fell in the region before the cut (whether `segment_frame` would have kept a crop)."""
     p_gripper = T_world_gripper[:3, 3]
     box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
     if box is None:
         return None, False
     u0, v0, u1, v1, z_near, z_far = box
-    crop = depth_m[v0:v1, u0:u1]
     # Relative to the gripper, in float32 (metre-scale offsets lose nothing that matters): a
     # pixel's point is z * (R @ ray) + t, and the ray's rotated components are sums of a
     # per-column and a per-row term. Every point of the region has a camera depth inside its
@@ -162,40 +234,16 @@ def segment_frame_tested(
     ray_y = (np.arange(v0, v1, dtype=f32) - f32(intrinsics.cy)) / f32(intrinsics.fy)
     R = T_world_camera[:3, :3].astype(f32)
     t = (T_world_camera[:3, 3] - p_gripper).astype(f32)
-    in_range = (crop >= z_near) & (crop <= z_far)
-    gathered = np.count_nonzero(in_range) < GATHER_BELOW * in_range.size
-    if gathered:
-        # Few pixels in depth range (a level camera, the room behind): gather them first.
-        vv, uu = np.nonzero(in_range)
-        z = crop[vv, uu]
-        col_x, row_y = ray_x[uu], ray_y[vv]
-    else:
-        # Most of the crop in range (a camera looking down at the floor): one pass over it.
-        z, col_x, row_y = crop, ray_x[None, :], ray_y[:, None]
-    dx, dy, dz = (z * (R[i, 0] * col_x + (R[i, 1] * row_y + R[i, 2])) + t[i] for i in range(3))
-    radial2 = dx * dx + dy * dy
-    keep = (
-        (radial2 <= f32(region.radius_m**2))
-        & (dz <= f32(region.top_m))
-        & (dz >= f32(-region.bottom_m))
-        & ((radial2 + dz * dz) > f32(region.gripper_ball_radius_m**2))
-    )
-    if gathered:
-        rows, cols = vv[keep], uu[keep]
-        kept = [dx[keep], dy[keep], dz[keep]]
-    else:
-        rows, cols = np.nonzero(keep & in_range)
-        kept = [dx[rows, cols], dy[rows, cols], dz[rows, cols]]
-    in_region = rows.size > 0
-    if test is not None and in_region:
-        # On the region's points only (elementwise: the same bits as on the whole crop).
-        passed = test(kept[0], kept[1], kept[2], p_gripper.astype(np.float64))
-        rows, cols, kept = rows[passed], cols[passed], [k[passed] for k in kept]
+    bounds = np.array([z_near, z_far, region.radius_m**2, region.top_m, -region.bottom_m,
+                       region.gripper_ball_radius_m**2], dtype=f32)  # fmt: skip
+    planes = NO_PLANES if cut is None else cut(p_gripper.astype(np.float64))
+    masked = np.zeros((v1 - v0, u1 - u0), dtype=f32)
+    rows, cols, points, n_region = _region_pixels(
+        np.ascontiguousarray(depth_m, dtype=f32), np.array([u0, v0, u1, v1], dtype=np.int64),
+        ray_x, ray_y, R, t, bounds, planes, masked,
+    )  # fmt: skip
     if rows.size == 0:
-        return None, in_region
-    points = np.stack(kept, axis=1)
-    masked = np.zeros_like(crop, dtype=np.float32)
-    masked[rows, cols] = crop[rows, cols]
+        return None, n_region > 0
     crop_intr = Intrinsics(
         fx=intrinsics.fx,
         fy=intrinsics.fy,

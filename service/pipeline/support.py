@@ -180,6 +180,21 @@ def search_support_planes(
     return planes + found + _vertical_planes(points, axis_xy, settings)
 
 
+def plane_rows(planes: list[Plane], origin_m: np.ndarray, margin_m: float) -> np.ndarray:
+    """The planes about a frame's gripper, as `segment.PlaneCut` gives them: (P, 6) float32
+    rows (n_x, n_y, n_z, shift, band, horizontal); a point at (dx, dy, dz) from `origin_m` has
+    the height (n_x * dx + n_y * dy) + (n_z * dz + shift) above the plane, and the band is
+    margin_m or the plane's noise band, whichever is wider."""
+    rows = np.zeros((len(planes), 6), dtype=np.float32)
+    for j, plane in enumerate(planes):
+        n = np.asarray(plane.normal, dtype=np.float64)
+        rows[j, :3] = n
+        rows[j, 3] = float(n @ origin_m) - plane.offset
+        rows[j, 4] = max(margin_m, plane.thickness_m)
+        rows[j, 5] = plane.kind == "horizontal"
+    return rows
+
+
 def off_support(
     dx: np.ndarray,
     dy: np.ndarray,
@@ -192,21 +207,14 @@ def off_support(
     it, and on the garment's side of a floor or a wall.
 
     dx, dy, dz : float32 arrays of one shape, metres, world axes, relative to `origin_m` (the
-    gripper, (3,) float64 world). The heights are float32 sums in a fixed order, so segmentation
-    (`segment.segment_frame`, whole crops) and `cut_support` (gathered points) test every pixel
-    with the same bits.
+    gripper, (3,) float64 world). The heights are float32 sums in a fixed order
+    (`plane_rows`), the same bits as segmentation's compiled pass computes for each pixel
+    (`segment.segment_frame_tested`).
     """
-    f32 = np.float32
     keep = np.ones(np.shape(dx), dtype=bool)
-    for plane in planes:
-        n = np.asarray(plane.normal, dtype=np.float64)
-        shift = f32(float(n @ origin_m) - plane.offset)
-        height = (f32(n[0]) * dx + f32(n[1]) * dy) + (f32(n[2]) * dz + shift)
-        band = f32(max(margin_m, plane.thickness_m))
-        if plane.kind == "horizontal":
-            keep &= np.abs(height) > band
-        else:
-            keep &= height > band
+    for n_x, n_y, n_z, shift, band, horizontal in plane_rows(planes, origin_m, margin_m):
+        height = (n_x * dx + n_y * dy) + (n_z * dz + shift)
+        keep &= (np.abs(height) if horizontal else height) > band
     return keep
 
 

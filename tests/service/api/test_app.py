@@ -424,3 +424,16 @@ def test_a_missing_or_unreadable_classifier_leaves_the_service_up_unready_with_a
         assert r.status_code == 503 and r.json()["code"] == "not_ready"
         assert "classifier.joblib" in r.json()["message"]
     assert any("classifier.joblib" in rec.getMessage() for rec in caplog.records)
+
+
+def test_the_service_runs_blas_on_one_thread(tiny_bundle):
+    """OpenBLAS's idle worker spins after each call and takes a core from segmentation and
+    fusion (`service.runtime`): the app holds BLAS to one thread before it warms up."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    threadpool_limits(limits=2, user_api="blas")
+    assert any(i["num_threads"] == 2 for i in threadpool_info() if i["user_api"] == "blas")
+    with TestClient(create_app(Settings(bundle_dir=tiny_bundle))) as c:
+        assert c.get("/v2/health/ready").status_code == 200
+        blas = [i for i in threadpool_info() if i["user_api"] == "blas"]
+        assert blas and all(i["num_threads"] == 1 for i in blas)

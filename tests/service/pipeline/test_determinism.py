@@ -5,6 +5,7 @@ Runtime at 1 and 2 intra-op threads) and the classifier."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from model_export.sensor.upload import read_wire
 from service.bundle import load_bundle
@@ -25,21 +26,62 @@ def test_fusion_features_and_probabilities_are_bit_identical_across_runs_and_thr
     assert answers[0] == answers[1]
 
 
-def test_segmentation_gathers_or_passes_over_the_crop_with_the_same_bits(monkeypatch):
+def _numpy_region_pixels(depth, box, ray_x, ray_y, R, t, bounds, planes, masked):
+    """The region test and the planes' cut as numpy's whole-array expressions (the form
+    segmentation had before it was compiled): the reference the compiled pass must match bit
+    for bit."""
+    u0, v0, u1, v1 = box
+    crop = depth[v0:v1, u0:u1]
+    z_near, z_far, radius2, top, bottom, ball2 = bounds
+    in_range = (crop >= z_near) & (crop <= z_far)
+    dx, dy, dz = (crop * (R[i, 0] * ray_x[None, :] + (R[i, 1] * ray_y[:, None] + R[i, 2])) + t[i]
+                  for i in range(3))  # fmt: skip
+    radial2 = dx * dx + dy * dy
+    keep = in_range & (radial2 <= radius2) & (dz <= top) & (dz >= bottom)
+    keep &= (radial2 + dz * dz) > ball2
+    n_region = int(np.count_nonzero(keep))
+    for n_x, n_y, n_z, shift, band, horizontal in planes:
+        height = (n_x * dx + n_y * dy) + (n_z * dz + shift)
+        keep &= (np.abs(height) if horizontal else height) > band
+    rows, cols = np.nonzero(keep)
+    points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
+    masked[...] = np.where(keep, crop, np.float32(0))
+    return rows, cols, points, n_region
+
+
+@pytest.mark.parametrize("source", ["sample", "scene"])
+def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
+    """The service's path (`segment_and_cut`: region test and plane cut in one compiled pass)
+    against numpy on every frame it segments: on the sample, and on a scene whose floor, wall
+    and table reach into the region."""
+    from benchmarks.scene_latency import scene_capture
     from service.pipeline import segment
+    from service.pipeline.flow import segment_and_cut
 
-    capture = read_wire(SAMPLE_CAPTURE)
-    region = segment.Region()
-    frames = list(zip(capture.depth_m, capture.T_world_camera, capture.T_world_gripper,
-                      strict=True))[::6]  # fmt: skip
+    capture = read_wire(SAMPLE_CAPTURE) if source == "sample" else scene_capture(18)
+    prep = load_bundle(DEFAULT_BUNDLE, threads=1).preprocessing
+    calls: list = []
+    kernel = segment._region_pixels
 
-    def crops(share: float) -> list:
-        monkeypatch.setattr(segment, "GATHER_BELOW", share)
-        return [segment.segment_frame(d, capture.intrinsics, c, g, region) for d, c, g in frames]
+    def both(*args):
+        masked = args[-1]
+        compiled = kernel(*args)
+        reference_masked = np.full_like(masked, np.nan)
+        reference = _numpy_region_pixels(*args[:-1], reference_masked)
+        calls.append(
+            (args[-2].shape[0], (*compiled, masked.copy()), (*reference, reference_masked))
+        )
+        return compiled
 
-    gathered, one_pass = crops(1.01), crops(0.0)
-    assert all(c is not None for c in gathered)
-    for a, b in zip(gathered, one_pass, strict=True):
-        for name in ("depth_m", "rows", "cols", "points_m"):
-            assert np.array_equal(getattr(a, name), getattr(b, name)), name
-        assert a.n_valid == b.n_valid and a.intrinsics == b.intrinsics
+    monkeypatch.setattr(segment, "_region_pixels", both)
+    crops, planes = segment_and_cut(capture, prep.region, prep.support)
+    assert all(c is not None for c in crops) and len(calls) == capture.n_frames
+    if source == "scene":
+        assert {p.kind for p in planes} >= {"floor", "vertical"}
+        assert (
+            sum(n_planes > 0 for n_planes, _, _ in calls) == capture.n_frames - prep.support.frames
+        )
+    for _, compiled, reference in calls:
+        assert compiled[0].size > 1000 and compiled[3] >= compiled[0].size
+        for a, b in zip(compiled, reference, strict=True):
+            assert np.asarray(a).dtype == np.asarray(b).dtype and np.array_equal(a, b)
