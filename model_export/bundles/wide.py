@@ -265,6 +265,26 @@ def test_time_features(
     return features
 
 
+def served_features(
+    root: Path, encoder_path: Path, cache: Path, workers: int, draws: int, turned: bool,
+    quantize: bool, shards: int | None = None,
+) -> tuple:  # fmt: skip
+    """`wide_features` with the encoder's columns as a bundle serving `encoder_path` computes
+    them: over `draws` draws (turned), by the int8 encoder when `quantize`. The descriptors do
+    not depend on the encoder: the float32 encoder's cached rows give them. The preprocessing
+    returned says how the encoder's cloud is drawn; the path, which encoder file computed the
+    encoder's columns."""
+    features, tags, prep = wide_features(root, encoder_path, cache, workers, shards)
+    served = quantized(encoder_path) if quantize else encoder_path
+    if served != encoder_path or draws > 1 or turned:
+        features = features.copy()
+        features[:, :FEATURE_DIM] = test_time_features(
+            root, served, prep, draws, turned, TEST_TIME_CACHE, shards, workers
+        )
+        prep = replace(prep, test_time_samples=draws, test_time_turns=turned)
+    return features, tags, prep, served
+
+
 def draws_text(samples: int, turns: bool) -> str:
     """How a bundle draws the encoder's cloud, in words (`Preprocessing.test_time_samples`,
     `test_time_turns`)."""
@@ -349,19 +369,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
-    # The descriptors do not depend on the encoder: the float32 encoder's cached rows give
-    # them, and the served encoder's own features replace the encoder's columns below.
-    features, tags, full_prep = wide_features(a.wide, encoder_path, a.cache, a.workers)
-    served = encoder_path
-    if a.quantize:
-        served = quantized(encoder_path)
-    if served != encoder_path or a.test_time_samples > 1 or a.test_time_turns:
-        features = features.copy()
-        features[:, :FEATURE_DIM] = test_time_features(
-            a.wide, served, full_prep, a.test_time_samples, a.test_time_turns,
-            TEST_TIME_CACHE, None, a.workers)  # fmt: skip
-        full_prep = replace(full_prep, test_time_samples=a.test_time_samples,
-                            test_time_turns=a.test_time_turns)  # fmt: skip
+    features, tags, full_prep, served = served_features(
+        a.wide, encoder_path, a.cache, a.workers, a.test_time_samples, a.test_time_turns, a.quantize
+    )
     labels = tags["label"].astype(str)
     groups = family_groups(tags)
     candidates = [Candidate(d, m, C) for d in DESCRIPTOR_SETS for m in MODELS for C in C_GRID]
