@@ -47,7 +47,7 @@ from model_export.sensor.upload import read_wire
 from model_export.training.quantize import QUANTIZED_CACHE, quantized
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.encoder import OnnxEncoder
-from service.pipeline.flow import fuse_capture, network_input
+from service.pipeline.flow import encoder_input, fuse_capture
 
 REPO = Path(__file__).resolve().parents[2]
 ALPHA = 0.05
@@ -132,10 +132,7 @@ def median_ms(run: Callable[[], object], repeats: int, warmup: int = 5) -> float
 
 def encode_ms(path: Path, prep: Any, capture: Path, repeats: int) -> float:
     """Median ms of the service's encode stage on a capture: its draws as one batch, 2 threads."""
-    points = fuse_capture(read_wire(capture), prep)
-    draws = [network_input(points, prep, prep.sampling_seed + i)
-             for i in range(prep.test_time_samples)]  # fmt: skip
-    sampled, knn = np.stack([d[0] for d in draws]), np.stack([d[1] for d in draws])
+    sampled, knn = encoder_input(fuse_capture(read_wire(capture), prep), prep)
     encoder = OnnxEncoder(path, threads=2)
     return median_ms(lambda: encoder.features(sampled, knn), repeats)
 

@@ -320,18 +320,13 @@ def network_input(
     return sampled, knn_indices(sampled, preprocessing.k)
 
 
-def encoder_feature(
-    points: np.ndarray,
-    encoder: OnnxEncoder,
-    preprocessing: Preprocessing,
-    timings: Timings | None = None,
-) -> np.ndarray:
-    """The encoder's (512,) float32 feature of a fused cloud ((M, 3) float32 metres): of one
-    draw (`network_input`), or the mean over `test_time_samples` draws, seeded in turn and, with
-    `test_time_turns`, the i-th turned by 2 pi i / n about the vertical (the unit ball's z),
-    encoded as one batch."""
-    timings = timings or Timings()
-    t = time.perf_counter()
+def encoder_input(
+    points: np.ndarray, preprocessing: Preprocessing
+) -> tuple[np.ndarray, np.ndarray]:
+    """The encoder's batch for a fused cloud ((M, 3) float32 metres): `test_time_samples`
+    draws (`network_input`), seeded in turn and, with `test_time_turns`, the i-th turned by
+    2 pi i / n about the vertical (the unit ball's z); (n, N, 3) float32 points and their
+    (n, N, k) neighbour indices."""
     n = preprocessing.test_time_samples
     draws = [network_input(points, preprocessing, preprocessing.sampling_seed + i)
              for i in range(n)]  # fmt: skip
@@ -343,10 +338,24 @@ def encoder_feature(
         sampled = np.stack([c[:, None] * x - s[:, None] * y, s[:, None] * x + c[:, None] * y,
                             sampled[..., 2]], -1).astype(np.float32)  # fmt: skip
         sampled[0] = draws[0][0]  # no turn: the very bits of one draw
-    knn = np.stack([d[1] for d in draws])
+    return sampled, np.stack([d[1] for d in draws])
+
+
+def encoder_feature(
+    points: np.ndarray,
+    encoder: OnnxEncoder,
+    preprocessing: Preprocessing,
+    timings: Timings | None = None,
+) -> np.ndarray:
+    """The encoder's (512,) float32 feature of a fused cloud ((M, 3) float32 metres): of one
+    draw, or the mean over the draws of `encoder_input`, encoded as one batch."""
+    timings = timings or Timings()
+    t = time.perf_counter()
+    sampled, knn = encoder_input(points, preprocessing)
     t = timings.stage("sample_knn", t)
     features = encoder.features(sampled, knn)
     timings.stage("encode", t)
+    n = preprocessing.test_time_samples
     return features[0] if n == 1 else features.mean(0, dtype=np.float64).astype(np.float32)
 
 
