@@ -24,6 +24,7 @@ import json
 import os
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -208,6 +209,35 @@ def held_out_calibration(
     return out
 
 
+def per_shard(
+    root: Path, folder: Path, shards: int | None,
+    compute: Callable[[list[np.ndarray]], np.ndarray],
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # fmt: skip
+    """Rows of every stored wide cloud (the first `shards` shards), `compute`d for the shards
+    not yet cached under `folder` (one file per shard: a shard never changes once written, and
+    the set grows by shards), and the clouds' tags."""
+    folder.mkdir(parents=True, exist_ok=True)
+    loaded = [(path, *load_shard(path)) for path in shard_paths(root)[:shards]]
+    rows: dict[Path, np.ndarray] = {}
+    for path, _, tags in loaded:
+        stored = folder / path.name
+        if stored.exists():
+            with np.load(stored) as npz:
+                if np.array_equal(npz["index"], tags["index"]):
+                    rows[path] = npz["features"]
+    missing = [(path, clouds, tags) for path, clouds, tags in loaded if path not in rows]
+    if missing:
+        computed = compute([c for _, clouds, _ in missing for c in clouds])
+        at = 0
+        for path, clouds, tags in missing:
+            rows[path] = computed[at : at + len(clouds)]
+            at += len(clouds)
+            np.savez(folder / path.name, features=rows[path], index=tags["index"])
+    parts = [tags for _, _, tags in loaded]
+    all_tags = {f: np.concatenate([p[f] for p in parts]) for f in parts[0]}
+    return np.concatenate([rows[path] for path, _, _ in loaded]), all_tags
+
+
 def wide_features(
     root: Path,
     encoder_path: Path,
@@ -219,32 +249,14 @@ def wide_features(
     """Features with every descriptor of each stored wide cloud, labels and tags.
 
     The preprocessing is that of the bundle at `prep_bundle` (default: the encoder's folder;
-    a fine-tuned encoder keeps its base bundle's). Cached per shard (shards never change once
-    written) under the encoder's hash."""
+    a fine-tuned encoder keeps its base bundle's). Cached per shard under the encoder's hash."""
     base = load_bundle(prep_bundle or encoder_path.parent, threads=1)
     prep = replace(base.preprocessing, descriptors=DESCRIPTORS)
-    tag = sha256_file(encoder_path)[:12]
-    (cache / tag).mkdir(parents=True, exist_ok=True)
-    loaded = [(path, *load_shard(path)) for path in shard_paths(root)[:shards]]
-    rows: dict[Path, np.ndarray] = {}
-    for path, _, tags in loaded:
-        stored = cache / tag / path.name
-        if stored.exists():
-            with np.load(stored) as npz:
-                if np.array_equal(npz["index"], tags["index"]):
-                    rows[path] = npz["features"]
-    missing = [(path, clouds, tags) for path, clouds, tags in loaded if path not in rows]
-    if missing:
-        computed = parallel_features([c for _, clouds, _ in missing for c in clouds],
-                                     encoder_path, prep, workers)  # fmt: skip
-        at = 0
-        for path, clouds, tags in missing:
-            rows[path] = computed[at : at + len(clouds)]
-            at += len(clouds)
-            np.savez(cache / tag / path.name, features=rows[path], index=tags["index"])
-    parts = [tags for _, _, tags in loaded]
-    all_tags = {f: np.concatenate([p[f] for p in parts]) for f in parts[0]}
-    return np.concatenate([rows[path] for path, _, _ in loaded]), all_tags, prep
+    folder = cache / sha256_file(encoder_path)[:12]
+    features, tags = per_shard(
+        root, folder, shards, lambda clouds: parallel_features(clouds, encoder_path, prep, workers)
+    )
+    return features, tags, prep
 
 
 def test_time_features(
@@ -252,16 +264,13 @@ def test_time_features(
     shards: int | None, workers: int = 2,
 ) -> np.ndarray:  # fmt: skip
     """(S, 512) encoder features of every stored wide cloud, averaged over `draws` draws
-    (`Preprocessing.test_time_samples`, turned in even steps when `turned`); cached under the
-    encoder's hash."""
-    stored = cache / sha256_file(encoder)[:12] / f"draws{draws}-turned{int(turned)}-{shards}.npy"
-    if stored.exists():
-        return np.load(stored)
-    clouds = [c for path in shard_paths(root)[:shards] for c in load_shard(path)[0]]
+    (`Preprocessing.test_time_samples`, turned in even steps when `turned`); cached per shard
+    under the encoder's hash."""
     one = replace(prep, descriptors=(), test_time_samples=draws, test_time_turns=turned)
-    features = parallel_features(clouds, encoder, one, workers)
-    stored.parent.mkdir(parents=True, exist_ok=True)
-    np.save(stored, features)
+    folder = cache / sha256_file(encoder)[:12] / f"draws{draws}-turned{int(turned)}"
+    features, _ = per_shard(
+        root, folder, shards, lambda clouds: parallel_features(clouds, encoder, one, workers)
+    )
     return features
 
 

@@ -95,3 +95,45 @@ def test_a_turn_coverage_stopping_rule_outlives_a_refit_and_a_confidence_rule_do
     assert kept is not None and kept["min_turn_deg"] == 210.0 and "abc1234" in kept["chosen_on"]
     path.write_text(json.dumps({"stopping_rule": {**rule, "min_top_probability": 0.8}}))
     assert previous_stopping_rule(path) is None
+
+
+def _shard(root, k: int, n: int, fused: int | None = None) -> None:
+    """A wide-set shard of n configurations (indices from k * n), `fused` of them fused."""
+    from model_export.datasets.wide_set import FIELDS, _write_shard
+
+    fused = n if fused is None else fused
+    rows = [{"index": k * n + j, "q": np.full((4, 3), j, np.uint16),
+             "bbox": np.array([[0, 0, 0], [1, 1, 1]], np.float32),
+             "n_fused": int(j < fused), **{f: f"{f}{j}" for f in FIELDS}}
+            for j in range(n)]  # fmt: skip
+    root.mkdir(parents=True, exist_ok=True)
+    _write_shard(root / f"shard-{k:05d}.npz", rows)
+
+
+def test_rows_are_cached_per_shard_and_a_grown_set_computes_only_its_new_shards(tmp_path):
+    from model_export.bundles.wide import per_shard
+
+    root, folder = tmp_path / "wide", tmp_path / "cache"
+    seen: list[int] = []
+
+    def compute(clouds: list[np.ndarray]) -> np.ndarray:
+        seen.append(len(clouds))
+        return np.stack([c.mean(0) for c in clouds])
+
+    _shard(root, 0, 3, fused=2)
+    _shard(root, 1, 3)
+    first, tags = per_shard(root, folder, None, compute)
+    assert seen == [5] and first.shape == (5, 3)
+    assert tags["index"].tolist() == [0, 1, 3, 4, 5]  # the unfused configuration is left out
+    _shard(root, 2, 3)
+    grown, tags = per_shard(root, folder, None, compute)
+    assert seen == [5, 3], "only the new shard is computed"
+    np.testing.assert_array_equal(grown[:5], first)
+    assert tags["index"].tolist() == [0, 1, 3, 4, 5, 6, 7, 8]
+    # The first shards only, from the cache.
+    part, _ = per_shard(root, folder, 1, compute)
+    assert seen == [5, 3] and part.shape == (2, 3)
+    # A shard made again with other configurations is not read from a stale cache.
+    _shard(root, 1, 3, fused=1)
+    again, tags = per_shard(root, folder, None, compute)
+    assert seen == [5, 3, 1] and len(again) == 6
