@@ -25,7 +25,9 @@ views on average while its accuracy at the stop stays within `RULE_TOLERANCE` of
 with every view. It is written into the default bundle's bundle.json; the foreign meshes are
 only reported (a test checks that `choose_rule` refuses their rows).
 
-Results are cached per capture (resumable); the report is `reports/capture_faults.md`.
+Results are cached per capture (resumable), with the classifier's input of every condition
+and view beside them: after a refit of the classifier alone, the rows are scored again from
+them in seconds (`rescore`). The report is `reports/capture_faults.md`.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ from model_export.sensor.rig import SensorRig
 from service.bundle import Bundle, load_bundle
 from service.errors import ClientError
 from service.pipeline.capture import Capture
-from service.pipeline.flow import classify_cloud, fuse_capture
+from service.pipeline.flow import cloud_feature, fuse_capture
 from service.pipeline.refine import RefineReport, RefineSettings
 from service.pipeline.session import StoppingRule, turn_coverage_deg
 from service.settings import DEFAULT_BUNDLE
@@ -172,19 +174,39 @@ def nominal_capture(
     return v, faces, render_capture(v, faces, rig, rng), rig
 
 
+def classifier_digest() -> str:
+    """The default bundle's classifier file, as its manifest names it."""
+    manifest = json.loads((DEFAULT_BUNDLE / "bundle.json").read_text())
+    return str(manifest["files"]["classifier.joblib"])
+
+
+def score(bundle: Bundle, feature: np.ndarray) -> tuple[str, float]:
+    """The bundle's label and top probability (4 digits) for one classifier input."""
+    proba = bundle.classifier.probabilities(feature[None])[0]
+    return bundle.classifier.classes[int(np.argmax(proba))], round(float(proba.max()), 4)
+
+
 def run_case(
     case: Case, foreign_root: Path | None = None, only: Callable[[str], bool] | None = None
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Every condition of one capture: label, top probability, cloud errors, per condition
     (`only`: just the conditions it admits, and no views so far; after a change to pose
-    refinement, or when conditions are added)."""
+    refinement, or when conditions are added); and the classifier's input of each condition
+    and view ("views k")."""
     bundle = _bundle()
     prep = bundle.preprocessing
     v, faces, capture, rig = nominal_capture(case, foreign_root)
     local = np.random.default_rng([case.seed, 0xFA17])
     mesh = surface_samples(v, faces, SURFACE_SAMPLES, local)
     out: dict[str, Any] = {"key": case.key, "source": case.source, "label": case.label,
-                           "item": case.item, "conditions": {}, "views": []}  # fmt: skip
+                           "item": case.item, "classifier": classifier_digest(),
+                           "conditions": {}, "views": []}  # fmt: skip
+    features: dict[str, np.ndarray] = {}
+
+    def answer(name: str, points: np.ndarray) -> tuple[str, float]:
+        """The label and top probability of a fused cloud; its feature kept as `name`."""
+        features[name] = cloud_feature(points, bundle.encoder, prep)
+        return score(bundle, features[name])
 
     def evaluate(name: str, cap: Capture, refine: RefineSettings | None = None) -> None:
         if only is not None and not only(name):
@@ -197,9 +219,9 @@ def run_case(
             out["conditions"][name] = {"label": None, "error": exc.code}
             return
         fuse_ms = (time.perf_counter() - t) * 1000.0
-        p = classify_cloud(points, bundle.encoder, bundle.classifier, prep)
+        label, top = answer(name, points)
         truth = mesh @ cap.T_world_gripper[0, :3, :3].T  # the gravity-aligned gripper frame
-        row = {"label": p.label, "top": round(max(p.probabilities.values()), 4),
+        row = {"label": label, "top": top,
                "fuse_ms": round(fuse_ms, 1), **cloud_errors_mm(points, truth)}  # fmt: skip
         if refine is not None:
             row["refinement"] = report.to_dict()
@@ -215,13 +237,12 @@ def run_case(
         except ClientError:
             out["views"].append({"views": k, "label": None})
             continue
-        p = classify_cloud(points, bundle.encoder, bundle.classifier, prep)
-        out["views"].append({"views": k, "label": p.label,
-                             "top": round(max(p.probabilities.values()), 4),
+        label, top = answer(f"views {k}", points)
+        out["views"].append({"views": k, "label": label, "top": top,
                              "turn_deg": round(turn_coverage_deg(part.T_world_gripper),
                                                3)})  # fmt: skip
     if STUDY_SOURCES[case.source] != "full":
-        return out
+        return out, features
     for cm, deg in HAND_EYE:
         bad = with_hand_eye_error(capture, case, cm, deg)
         name = f"hand-eye {cm:g} cm {deg:g} deg"
@@ -254,14 +275,16 @@ def run_case(
         evaluate("swinging 3 deg", swung)
         for suffix, settings in REFINEMENTS.items():
             evaluate(f"swinging 3 deg {suffix}", swung, settings)
-    return out
+    return out, features
 
 
 def cache_tag() -> str:
-    """Changes with the default bundle's model files (not bundle.json, which this study writes
-    into) and any code that makes or reads a capture."""
+    """Changes with the default bundle's encoder and preprocessing (not its classifier: rows
+    are scored again from their features, `rescore`; nor bundle.json's stopping rule, which
+    this study writes) and any code that makes or reads a capture."""
     manifest = json.loads((DEFAULT_BUNDLE / "bundle.json").read_text())
-    seed = json.dumps([manifest["files"], manifest["preprocessing"]]).encode()
+    files = {k: v for k, v in manifest["files"].items() if k != "classifier.joblib"}
+    seed = json.dumps([files, manifest["preprocessing"]]).encode()
     patterns = ("model_export/garments/*.py", "model_export/sensor/*.py",
                 "model_export/datasets/foreign.py", "model_export/datasets/captures.py",
                 "model_export/evaluation/capture_faults.py", "service/pipeline/*.py")  # fmt: skip
@@ -272,22 +295,75 @@ def _work(args: tuple[Case, Path, Path | None, Path | None]) -> str:
     case, folder, foreign_root, refresh_from = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if refresh_from is None or not (refresh_from / f"{case.key}.json").exists():
-        row = run_case(case, foreign_root)
+        row, features = run_case(case, foreign_root)
     else:  # the refined conditions and any new one, the rest as cached under another tag
         row = json.loads((refresh_from / f"{case.key}.json").read_text())
+        features = read_features(refresh_from, case.key)
         if STUDY_SOURCES[case.source] == "full":
             kept = {k: v for k, v in row["conditions"].items() if "refined" not in k}
 
             def missing(name: str) -> bool:
                 return name not in kept
 
-            row["conditions"] = kept | run_case(case, foreign_root, only=missing)["conditions"]
+            fresh, more = run_case(case, foreign_root, only=missing)
+            row["conditions"] = kept | fresh["conditions"]
+            features = {k: v for k, v in features.items() if "refined" not in k} | more
     path = folder / f"{case.key}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
+    write_features(folder, case.key, features)
+    _write_row(path, row)
+    return case.key
+
+
+def _write_row(path: Path, row: dict[str, Any]) -> None:
     tmp = path.with_suffix(f".tmp-{os.getpid()}")
     tmp.write_text(json.dumps(row))
     tmp.replace(path)
-    return case.key
+
+
+def _features_path(folder: Path, key: str) -> Path:
+    return folder / f"{key}.features.npz"
+
+
+def write_features(folder: Path, key: str, features: dict[str, np.ndarray]) -> None:
+    """A case's classifier inputs, one (D,) float32 array per condition or view, beside its
+    row (written first: a row on disk always has its features)."""
+    path = _features_path(folder, key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}.npz")
+    arrays: dict[str, Any] = dict(features)  # numpy's stub types every keyword as allow_pickle
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+
+
+def read_features(folder: Path, key: str) -> dict[str, np.ndarray]:
+    path = _features_path(folder, key)
+    if not path.exists():
+        return {}
+    with np.load(path) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+def rescore(row: dict[str, Any], features: dict[str, np.ndarray], bundle: Bundle) -> dict[str, Any]:
+    """The row as the bundle's classifier answers it, from the cached classifier inputs: labels
+    and top probabilities change, the clouds' errors and the refinement reports do not."""
+    out = {**row, "classifier": classifier_digest(), "conditions": {}, "views": []}
+    for name, cell in row["conditions"].items():
+        if cell.get("label") is not None:
+            if name not in features:
+                raise RuntimeError(f"{row['key']}: no cached feature for {name!r}; rerun it")
+            label, top = score(bundle, features[name])
+            cell = {**cell, "label": label, "top": top}
+        out["conditions"][name] = cell
+    for step in row["views"]:
+        if step.get("label") is not None:
+            name = f"views {step['views']}"
+            if name not in features:
+                raise RuntimeError(f"{row['key']}: no cached feature for {name!r}; rerun it")
+            label, top = score(bundle, features[name])
+            step = {**step, "label": label, "top": top}
+        out["views"].append(step)
+    return out
 
 
 def study_cases(sizes: Sizes, foreign_root: Path | None = None) -> list[Case]:
@@ -317,7 +393,14 @@ def collect(
             with multiprocessing.get_context("spawn").Pool(workers) as pool:
                 for _ in pool.imap_unordered(_work, todo, chunksize=1):
                     bar.update(1)
-    return [json.loads((folder / f"{c.key}.json").read_text()) for c in all_cases]
+    rows = [json.loads((folder / f"{c.key}.json").read_text()) for c in all_cases]
+    current = classifier_digest()
+    for i, row in enumerate(rows):
+        # Rows without the field predate the cached features: they are read as they are.
+        if row.get("classifier", current) != current:  # the classifier was refitted since
+            rows[i] = rescore(row, read_features(folder, row["key"]), _bundle())
+            _write_row(folder / f"{row['key']}.json", rows[i])
+    return rows
 
 
 def _stop(views: list[dict[str, Any]], rule: StoppingRule) -> dict[str, Any]:

@@ -74,11 +74,20 @@ def _pooled_points(pooled: list[Crop], s: SupportSettings) -> np.ndarray:
     """(P, 3) float64 world points of the pooled crops, at most max_points."""
     if not pooled:
         return np.zeros((0, 3))
-    points = np.concatenate([c.points_m + c.origin_m for c in pooled])
-    if len(points) > s.max_points:
-        rng = np.random.default_rng(s.seed)
-        points = points[np.sort(rng.choice(len(points), s.max_points, replace=False))]
-    return points
+    sizes = np.array([len(c.points_m) for c in pooled])
+    total = int(sizes.sum())
+    if total <= s.max_points:
+        return np.concatenate([c.points_m + c.origin_m for c in pooled])
+    # The points drawn are those of the whole pool; only they are moved to the world frame.
+    rng = np.random.default_rng(s.seed)
+    pick = np.sort(rng.choice(total, s.max_points, replace=False))
+    crop_of = np.searchsorted(np.cumsum(sizes), pick, side="right")
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    parts = []
+    for j in np.unique(crop_of):
+        rows = pick[crop_of == j] - starts[j]
+        parts.append(pooled[j].points_m[rows] + pooled[j].origin_m)
+    return np.concatenate(parts)
 
 
 def _spread(values: np.ndarray) -> float:

@@ -3,6 +3,9 @@ the product's own designs only, and the rule's figures count what a session woul
 
 from __future__ import annotations
 
+import json
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -10,6 +13,7 @@ from model_export.datasets.foreign import FOREIGN_ROOT
 from model_export.datasets.garment_set import GarmentConfig
 from model_export.evaluation import capture_faults as cf
 from model_export.evaluation.sources import ITEM_SEED_BASE, Case, Sizes, make_capture
+from service.pipeline.classifier import GarmentClassifier
 from service.pipeline.session import StoppingRule
 
 
@@ -62,3 +66,57 @@ def test_the_study_renders_the_benchmarks_own_capture():
     reference, _ = make_capture(case, None)
     assert rig is not None and np.array_equal(capture.depth_m, reference.depth_m)
     assert np.array_equal(capture.T_world_gripper, reference.T_world_gripper)
+
+
+class _Always:
+    """An estimator that answers one class with probability 0.9, whatever it is shown."""
+
+    classes_ = np.array(["pants", "shorts", "shirt", "tshirt", "towel"])
+
+    def predict_proba(self, x: np.ndarray) -> np.ndarray:
+        return np.tile([0.025, 0.025, 0.025, 0.025, 0.9], (len(x), 1))
+
+
+@pytest.fixture(scope="module")
+def views_case():
+    """A case of a views-only source (nominal and views so far: 13 fusions), run once."""
+    garment = GarmentConfig("tshirt", ITEM_SEED_BASE["second_rig"], "random", config_seed=0)
+    case = Case("second_rig", garment, "second", 18, ITEM_SEED_BASE["second_rig"] * 10)
+    row, features = cf.run_case(case)
+    return case, row, features
+
+
+def test_rows_scored_again_from_their_features_are_the_rows(views_case):
+    _, row, features = views_case
+    answered = [f"views {s['views']}" for s in row["views"] if s["label"] is not None]
+    assert answered and set(features) == {"nominal", *answered}
+    assert cf.rescore(row, features, cf._bundle()) == row
+
+
+def test_a_refitted_classifier_rescores_every_condition_and_view_and_nothing_else(views_case):
+    _, row, features = views_case
+    other = SimpleNamespace(classifier=GarmentClassifier(_Always(), tuple(_Always.classes_)))
+    again = cf.rescore(row, features, other)  # type: ignore[arg-type]
+    for name, cell in again["conditions"].items():
+        assert (cell["label"], cell["top"]) == ("towel", 0.9)
+        errors = {k: v for k, v in cell.items() if k not in ("label", "top")}
+        assert errors == {k: v for k, v in row["conditions"][name].items()
+                          if k not in ("label", "top")}  # fmt: skip
+    for step, was in zip(again["views"], row["views"], strict=True):
+        if was["label"] is not None:
+            assert (step["label"], step["top"]) == ("towel", 0.9)
+        assert (step["views"], step.get("turn_deg")) == (was["views"], was.get("turn_deg"))
+    assert again["classifier"] == cf.classifier_digest()
+
+
+def test_collect_scores_cached_rows_of_another_classifier_again(views_case, tmp_path):
+    case, row, features = views_case
+    folder = tmp_path / cf.cache_tag()
+    stale = {**row, "classifier": "an earlier fit",
+             "conditions": {k: {**v, "label": "pants", "top": 0.0}
+                            for k, v in row["conditions"].items()}}  # fmt: skip
+    cf.write_features(folder, case.key, features)
+    (folder / f"{case.key}.json").write_text(json.dumps(stale))
+    (rescored,) = cf.collect([case], tmp_path, workers=1)
+    assert rescored == row
+    assert json.loads((folder / f"{case.key}.json").read_text()) == row

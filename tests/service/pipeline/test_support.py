@@ -127,3 +127,28 @@ def test_cutting_supports_while_segmenting_gives_the_reference_paths_bits(
     slow = fuse_segmented(reference, capture.T_world_camera, capture.T_world_gripper, prep,
                           planes=ref_planes)  # fmt: skip
     np.testing.assert_array_equal(fast, slow)
+
+
+@pytest.mark.parametrize("max_points", [50, 400, 10_000])
+def test_the_pooled_points_are_the_draw_from_every_crop_moved_to_the_world(max_points):
+    """Only the drawn points are moved to the world frame: the same draw, the same bits, as
+    moving every crop's points and drawing from their concatenation."""
+    from service.pipeline.capture import Intrinsics
+    from service.pipeline.segment import Crop
+    from service.pipeline.support import SupportSettings, _pooled_points
+
+    rng = np.random.default_rng(1)
+    crops = []
+    for n in (120, 0, 333, 7):
+        points = rng.normal(0.0, 0.3, (n, 3)).astype(np.float32)
+        crops.append(Crop(np.zeros((2, 2), np.float32), Intrinsics(1.0, 1.0, 1.0, 1.0, 2, 2), n,
+                          np.zeros(n, np.int64), np.zeros(n, np.int64), points,
+                          rng.normal(0.0, 1.0, 3)))  # fmt: skip
+    s = SupportSettings(max_points=max_points, seed=3)
+    everything = np.concatenate([c.points_m + c.origin_m for c in crops])
+    if len(everything) > max_points:
+        draw = np.random.default_rng(3).choice(len(everything), max_points, replace=False)
+        everything = everything[np.sort(draw)]
+    pooled = _pooled_points(crops, s)
+    assert pooled.dtype == np.float64
+    np.testing.assert_array_equal(pooled, everything)
