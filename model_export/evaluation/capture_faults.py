@@ -347,23 +347,18 @@ def read_features(folder: Path, key: str) -> dict[str, np.ndarray]:
 def rescore(row: dict[str, Any], features: dict[str, np.ndarray], bundle: Bundle) -> dict[str, Any]:
     """The row as the bundle's classifier answers it, from the cached classifier inputs: labels
     and top probabilities change, the clouds' errors and the refinement reports do not."""
-    out = {**row, "classifier": classifier_digest(), "conditions": {}, "views": []}
-    for name, cell in row["conditions"].items():
-        if cell.get("label") is not None:
-            if name not in features:
-                raise RuntimeError(f"{row['key']}: no cached feature for {name!r}; rerun it")
-            label, top = score(bundle, features[name])
-            cell = {**cell, "label": label, "top": top}
-        out["conditions"][name] = cell
-    for step in row["views"]:
-        if step.get("label") is not None:
-            name = f"views {step['views']}"
-            if name not in features:
-                raise RuntimeError(f"{row['key']}: no cached feature for {name!r}; rerun it")
-            label, top = score(bundle, features[name])
-            step = {**step, "label": label, "top": top}
-        out["views"].append(step)
-    return out
+
+    def again(name: str, cell: dict[str, Any]) -> dict[str, Any]:
+        if cell.get("label") is None:
+            return cell
+        if name not in features:
+            raise RuntimeError(f"{row['key']}: no cached feature for {name!r}; rerun it")
+        label, top = score(bundle, features[name])
+        return {**cell, "label": label, "top": top}
+
+    return {**row, "classifier": classifier_digest(),
+            "conditions": {k: again(k, c) for k, c in row["conditions"].items()},
+            "views": [again(f"views {s['views']}", s) for s in row["views"]]}  # fmt: skip
 
 
 def study_cases(sizes: Sizes, foreign_root: Path | None = None) -> list[Case]:

@@ -81,8 +81,9 @@ def _pooled_points(pooled: list[Crop], s: SupportSettings) -> np.ndarray:
     # The points drawn are those of the whole pool; only they are moved to the world frame.
     rng = np.random.default_rng(s.seed)
     pick = np.sort(rng.choice(total, s.max_points, replace=False))
-    crop_of = np.searchsorted(np.cumsum(sizes), pick, side="right")
-    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    ends = np.cumsum(sizes)
+    crop_of = np.searchsorted(ends, pick, side="right")
+    starts = ends - sizes
     parts = []
     for j in np.unique(crop_of):
         rows = pick[crop_of == j] - starts[j]
