@@ -22,7 +22,7 @@ from sklearn.base import BaseEstimator
 from sklearn.covariance import LedoitWolf
 
 from model_export.bundles.scoring import softmax_nll
-from service.pipeline.novelty import NoveltyTemperature, temperature_of
+from service.pipeline.novelty import NoveltyTemperature, logits_of, temperature_of
 
 Split = tuple[np.ndarray, np.ndarray]
 ITEM_FOLDS = 5
@@ -32,7 +32,7 @@ B_MAX = 4.0
 def distance_statistics(
     model: BaseEstimator, x: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """(location, whitening, d0) of a fitted scaler + linear model's training features `x`:
+    """(location, whitening, d0) of a fitted scaler + model's training features `x`:
     the shrunk covariance's mean and the Cholesky factor of its precision, and the median
     distance per dimension of the training features themselves."""
     z = model[:-1].transform(np.asarray(x, dtype=np.float64))
@@ -74,7 +74,7 @@ def held_out_logits(
         part = make().fit(x[train], labels[train])
         location, whitening, d0 = distance_statistics(part, x[train])
         probe = NoveltyTemperature(part, location, whitening, d0, 0.0, 0.0)
-        logits.append(part.decision_function(x[test]))
+        logits.append(logits_of(part[-1], part[:-1].transform(x[test])))
         distance.append(probe.distance(x[test]))
         truth.append(np.searchsorted(part.classes_, labels[test]))
     return np.concatenate(logits), np.concatenate(distance), np.concatenate(truth)

@@ -35,6 +35,7 @@ from scipy.optimize import minimize_scalar
 from sklearn.base import BaseEstimator
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.linear_model import LogisticRegression
+from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
@@ -53,6 +54,7 @@ from service.pipeline.encoder import FEATURE_DIM
 
 DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("fpfh",), ("size", "fpfh"))
 MODELS = ("svm", "logreg")
+PROBABILISTIC = ("logreg", "mlp")  # models with probabilities (and logits) of their own
 C_GRID = (0.001, 0.003, 0.01, 0.03, 0.1)
 # "none": a logistic regression's own probabilities; "sigmoid": per class, fitted on each
 # held-out group in turn, the group models averaged; "temperature": one temperature for the
@@ -86,13 +88,24 @@ class Candidate:
 
     @property
     def name(self) -> str:
-        return f"encoder{''.join('+' + d for d in self.descriptors)} {self.model} C={self.C:g}"
+        features = f"encoder{''.join('+' + d for d in self.descriptors)}"
+        if self.model == "mlp":  # no C: its regularisation is `make_model`'s
+            return f"{features} mlp"
+        return f"{features} {self.model} C={self.C:g}"
 
 
 def make_model(model: str, C: float) -> BaseEstimator:
-    """An untrained linear classifier on standardised features."""
+    """An untrained classifier on standardised features: a linear SVM or logistic regression
+    of that C, or "mlp", the multi-layer perceptron of `model_export.evaluation.model_variants`
+    (one hidden layer of 256, L2 1e-2, early stopping on a tenth of the fit; C unused)."""
     if model == "svm":
         return linear_svm(C)
+    if model == "mlp":
+        return make_pipeline(
+            StandardScaler(),
+            MLPClassifier(hidden_layer_sizes=(256,), alpha=1e-2, early_stopping=True,
+                          max_iter=300, random_state=0),
+        )  # fmt: skip
     return make_pipeline(StandardScaler(), LogisticRegression(C=C, max_iter=5000))
 
 
@@ -132,14 +145,16 @@ def fit_recipe(x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
     """The candidate fitted on all of `x`, its probabilities calibrated as named (`items`, one
     name per row, for the novelty temperature's item hold-outs)."""
     if calibration == "novelty":
-        if c.model != "logreg" or items is None:
-            raise ValueError("the novelty temperature scales a logistic regression's logits and "
-                             "needs the items to hold out")  # fmt: skip
+        if c.model not in PROBABILISTIC or items is None:
+            raise ValueError("the novelty temperature scales a logistic regression's or an "
+                             "MLP's logits and needs the items to hold out")  # fmt: skip
         splits = family_splits(groups) + item_splits(items)
         return fit_novelty(lambda: make_model(c.model, c.C), x, labels, splits)
     if calibration == "none":
-        if c.model != "logreg":
-            raise ValueError("only the logistic regression has probabilities of its own")
+        if c.model not in PROBABILISTIC:
+            raise ValueError(
+                "only the logistic regression and the MLP have probabilities of their own"
+            )
         return make_model(c.model, c.C).fit(x, labels)
     if calibration == "temperature":
         if c.model != "logreg":
@@ -350,6 +365,49 @@ def study_parser(doc: str | None, out: Path, shards: bool = True) -> argparse.Ar
     return ap
 
 
+def run_grid(features: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
+             workers: int) -> tuple[list[dict[str, Any]], float, Candidate]:  # fmt: skip
+    """Every candidate of the grid scored by leave one group out: the table, and the best
+    mean with its candidate (the first of equals: simpler candidates come first)."""
+    candidates = [Candidate(d, m, C) for d in DESCRIPTOR_SETS for m in MODELS for C in C_GRID]
+    jobs = (delayed(held_out_accuracy)(features, labels, groups, c) for c in candidates)
+    accuracies = Parallel(n_jobs=workers)(tqdm(jobs, total=len(candidates), desc="candidates"))
+    table: list[dict[str, Any]] = []
+    scored: list[tuple[float, Candidate]] = []
+    for c, acc in zip(candidates, accuracies, strict=True):
+        mean = float(np.mean(list(acc.values())))
+        scored.append((mean, c))
+        table.append({"candidate": c.name, "held_out": acc, "mean": round(mean, 4)})
+        print(f"  {c.name:36s} mean held-out {mean:.3f}", flush=True)
+    best_mean, best = max(scored, key=lambda r: r[0])
+    return table, best_mean, best
+
+
+def grid_of(manifest: dict[str, Any], configurations: int
+            ) -> tuple[list[dict[str, Any]], float, Candidate]:  # fmt: skip
+    """`run_grid`'s answer as a bundle fitted on the same wide set recorded it (the grid's own
+    rows only: a row of the MLP is left out)."""
+    fitted = manifest["provenance"]["classifier"]
+    if fitted["configurations"] != configurations:
+        raise ValueError(f"that grid saw {fitted['configurations']} configurations, "
+                         f"not these {configurations}")  # fmt: skip
+    table = [r for r in fitted["candidates"] if not r["candidate"].endswith(" mlp")]
+    grid = fitted.get("grid", fitted["recipe"])
+    best = Candidate(tuple(grid["descriptors"]), grid["model"], float(grid["C"]))
+    return table, float(next(r["mean"] for r in table if r["candidate"] == best.name)), best
+
+
+def calibration_options(model: str) -> list[str]:
+    """The calibrations a model can take: a logistic regression every one, the MLP all but the
+    single temperature (`with_temperature` rescales a linear model's weights), an SVM the
+    sigmoids alone (it has no probabilities of its own)."""
+    if model == "logreg":
+        return list(CALIBRATIONS)
+    if model == "mlp":
+        return [k for k in CALIBRATIONS if k != "temperature"]
+    return ["sigmoid"]
+
+
 def write_study(report: dict[str, Any], out: Path, markdown: str | None = None) -> None:
     """A study's JSON at `out`, and its markdown beside it (`.md`) when given."""
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -375,6 +433,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="ship the encoder int8 dynamically quantised (model_export.training.quantize), "
         "its features the ones fitted on",
     )
+    ap.add_argument(
+        "--model",
+        choices=("grid", "mlp"),
+        default="grid",
+        help="grid: the grid's best candidate; mlp: the MLP (`make_model`), which "
+        "model_export.evaluation.model_variants' rule chose, on the grid's descriptors",
+    )
+    ap.add_argument(
+        "--grid-from",
+        type=Path,
+        default=None,
+        help="a bundle.json fitted on the same wide set: its grid's table and choice are taken "
+        "instead of running the grid again",
+    )
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
@@ -383,19 +455,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     labels = tags["label"].astype(str)
     groups = family_groups(tags)
-    candidates = [Candidate(d, m, C) for d in DESCRIPTOR_SETS for m in MODELS for C in C_GRID]
-    jobs = (delayed(held_out_accuracy)(features, labels, groups, c) for c in candidates)
-    accuracies = Parallel(n_jobs=a.workers)(tqdm(jobs, total=len(candidates), desc="candidates"))
-    table: list[dict[str, Any]] = []
-    scored: list[tuple[float, Candidate]] = []
-    for c, acc in zip(candidates, accuracies, strict=True):
-        mean = float(np.mean(list(acc.values())))
-        scored.append((mean, c))
-        table.append({"candidate": c.name, "held_out": acc, "mean": round(mean, 4)})
-        print(f"  {c.name:36s} mean held-out {mean:.3f}", flush=True)
-    # max keeps the first of equals, and simpler candidates come first.
-    best_mean, chosen = max(scored, key=lambda r: r[0])
-    options = [k for k in CALIBRATIONS if k == "sigmoid" or chosen.model == "logreg"]
+    if a.grid_from is None:
+        table, best_mean, best = run_grid(features, labels, groups, a.workers)
+    else:
+        table, best_mean, best = grid_of(json.loads(a.grid_from.read_text()), len(labels))
+    chosen = best
+    if a.model == "mlp":
+        chosen = Candidate(best.descriptors, "mlp", 0.0)
+        acc = held_out_accuracy(features, labels, groups, chosen)
+        best_mean = float(np.mean(list(acc.values())))
+        table = [r for r in table if r["candidate"] != chosen.name]
+        table.append({"candidate": chosen.name, "held_out": acc, "mean": round(best_mean, 4)})
+        print(f"  {chosen.name:36s} mean held-out {best_mean:.4f}", flush=True)
+    options = calibration_options(chosen.model)
     items = tags["item"].astype(str)
     calibrations = {k: held_out_calibration(features, labels, groups, chosen, k, items)
                     for k in options}  # fmt: skip
@@ -405,6 +477,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     estimator = fit_recipe(x, labels, groups, chosen, calibration, items)
     prep = replace(full_prep, descriptors=chosen.descriptors)
     paper = json.loads((a.encoder_bundle / "bundle.json").read_text())
+    selection = "leave one family out: mean accuracy over the held-out groups"
+    if chosen.model == "mlp":
+        selection += (
+            " (the descriptors by the linear grid; the MLP by the rule of "
+            "model_export.evaluation.model_variants, reports/model_variants.md)"
+        )
     provenance = {
         "what": "default bundle: the paper bundle's pretrained encoder, frozen, with descriptors "
         f"{list(chosen.descriptors)} and a {chosen.model} fitted on the wide training set, chosen "
@@ -436,7 +514,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "C": chosen.C,
                 "calibration": calibration,
             },  # fmt: skip
-            "selection": "leave one family out: mean accuracy over the held-out groups",
+            "selection": selection,
+            "grid": {"descriptors": list(best.descriptors), "model": best.model, "C": best.C},
             "candidates": table,
             "held_out_calibrated": calibrations,
             "calibration": f"{calibration}: the lower mean held-out ECE of {options} (nested "

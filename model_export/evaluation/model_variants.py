@@ -34,12 +34,17 @@ from sklearn.base import BaseEstimator
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.kernel_approximation import Nystroem
 from sklearn.linear_model import LogisticRegression
-from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
-from model_export.bundles.wide import columns, served_features, study_parser, write_study
+from model_export.bundles.wide import (
+    columns,
+    make_model,
+    served_features,
+    study_parser,
+    write_study,
+)
 from model_export.datasets.wide_set import family_groups
 
 SHIPPED = "logistic regression C=0.03 (shipped)"
@@ -62,16 +67,7 @@ def variants(seed: int = 0) -> dict[str, BaseEstimator]:
         "gradient-boosted trees (200 rounds)": HistGradientBoostingClassifier(
             max_iter=200, learning_rate=0.1, early_stopping=False, random_state=seed
         ),
-        "MLP (256 hidden, early stopping)": make_pipeline(
-            StandardScaler(),
-            MLPClassifier(
-                hidden_layer_sizes=(256,),
-                alpha=1e-2,
-                early_stopping=True,
-                max_iter=300,
-                random_state=seed,
-            ),
-        ),  # fmt: skip
+        "MLP (256 hidden, early stopping)": make_model("mlp", 0.0),
         "RBF kernel (Nystroem 1000) + logistic regression C=0.03": make_pipeline(
             StandardScaler(),
             Nystroem(kernel="rbf", n_components=1000, random_state=seed),

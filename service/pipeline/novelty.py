@@ -9,7 +9,7 @@ training features:
 
 where d(x) is the Mahalanobis distance of the standardised feature from the training features'
 mean (covariance shrunk by Ledoit-Wolf), per dimension, and d0 its median over the training
-features. The argmax is the linear model's own: only the confidence moves, so accuracy and the
+features. The argmax is the model's own: only the confidence moves, so accuracy and the
 answers are unchanged. `a` and `b` are fitted by `model_export.bundles.novelty` on held-out
 predictions (families and items the model did not see), never on the test sources.
 """
@@ -22,7 +22,7 @@ import numpy as np
 
 
 class NoveltyTemperature:
-    """A fitted scaler + linear model (an sklearn Pipeline) whose temperature rises with the
+    """A fitted scaler + linear model or MLP (an sklearn Pipeline) whose temperature rises with the
     input's distance from its training features. Loaded by the service like any estimator with
     ``predict_proba`` and ``classes_``."""
 
@@ -59,13 +59,28 @@ class NoveltyTemperature:
     def decision_function(self, x: np.ndarray) -> np.ndarray:
         z = self._standardised(x)  # once, for the logits and the distance
         t = temperature_of(self._distance(z), self.a, self.b)
-        return self.model[-1].decision_function(z) / t[:, None]
+        return logits_of(self.model[-1], z) / t[:, None]
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         return softmax(self.decision_function(x))
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         return self.model.predict(x)
+
+
+def logits_of(final: Any, z: np.ndarray) -> np.ndarray:
+    """(S, C) scores before the softmax of a pipeline's last step on its standardised input:
+    a linear model's decision function, or a ReLU MLP's output layer (`MLPClassifier`, which
+    has no decision function; its `predict_proba` is the softmax of these)."""
+    if hasattr(final, "decision_function"):
+        return np.asarray(final.decision_function(z))
+    relu = getattr(final, "activation", None) == "relu"
+    if not relu or getattr(final, "out_activation_", None) != "softmax":
+        raise ValueError("logits need a linear model or a multi-class ReLU MLP")
+    h = np.asarray(z, dtype=np.float64)
+    for w, b in zip(final.coefs_[:-1], final.intercepts_[:-1], strict=True):
+        h = np.maximum(h @ w + b, 0.0)
+    return h @ final.coefs_[-1] + final.intercepts_[-1]
 
 
 def temperature_of(distance: np.ndarray, a: float, b: float) -> np.ndarray:

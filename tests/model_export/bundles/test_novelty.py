@@ -9,7 +9,7 @@ import pytest
 from model_export.bundles.novelty import fit_novelty, fit_temperature_curve, item_splits
 from model_export.bundles.wide import Candidate, fit_recipe, make_model
 from service.pipeline.classifier import GarmentClassifier
-from service.pipeline.novelty import NoveltyTemperature, softmax, temperature_of
+from service.pipeline.novelty import NoveltyTemperature, logits_of, softmax, temperature_of
 
 CLASSES = tuple(f"class{c}" for c in range(5))
 
@@ -81,6 +81,38 @@ def test_item_splits_keep_every_item_on_one_side_and_cover_all():
 def test_the_service_loads_it_like_any_calibrated_estimator(tmp_path):
     x, y, items, groups = _training()
     model = fit_novelty(lambda: make_model("logreg", 0.01), x, y, item_splits(items))
+    joblib.dump(model, tmp_path / "classifier.joblib")
+    loaded = GarmentClassifier.load(tmp_path / "classifier.joblib", CLASSES)
+    np.testing.assert_allclose(loaded.probabilities(x[:7]), model.predict_proba(x[:7]))
+
+
+def test_an_mlp_s_logits_are_those_its_own_softmax_is_taken_of():
+    x, y, _, _ = _training()
+    mlp = make_model("mlp", 0.0).fit(x, y)
+    z = mlp[:-1].transform(x[:40])
+    logits = logits_of(mlp[-1], z)
+    assert logits.shape == (40, 5)
+    np.testing.assert_allclose(softmax(logits), mlp.predict_proba(x[:40]), rtol=1e-10, atol=1e-12)
+    logreg = make_model("logreg", 0.01).fit(x, y)
+    np.testing.assert_array_equal(
+        logits_of(logreg[-1], logreg[:-1].transform(x[:40])), logreg.decision_function(x[:40])
+    )
+    with pytest.raises(ValueError, match="ReLU MLP"):
+        logits_of(object(), z)
+
+
+def test_an_mlp_takes_the_novelty_temperature_with_its_answers_kept(tmp_path):
+    x, y, items, groups = _training()
+    c = Candidate((), "mlp", 0.0)
+    assert c.name == "encoder mlp"
+    model = fit_recipe(x, y, groups, c, "novelty", items)
+    assert isinstance(model, NoveltyTemperature)
+    plain = make_model("mlp", 0.0).fit(x, y)  # the same seed: the same network
+    far, _, _ = _data(5, shift=4.0)
+    probe = np.concatenate([x[:50], far[:50]])
+    np.testing.assert_array_equal(model.predict(probe), plain.predict(probe))
+    assert (plain.classes_[model.predict_proba(probe).argmax(1)] == plain.predict(probe)).all()
+    assert np.median(model.temperature(far)) >= np.median(model.temperature(x))
     joblib.dump(model, tmp_path / "classifier.joblib")
     loaded = GarmentClassifier.load(tmp_path / "classifier.joblib", CLASSES)
     np.testing.assert_allclose(loaded.probabilities(x[:7]), model.predict_proba(x[:7]))

@@ -11,8 +11,10 @@ import pytest
 from model_export.bundles.scoring import ece_noise_floor, expected_calibration_error
 from model_export.bundles.wide import (
     Candidate,
+    calibration_options,
     fit_recipe,
     fit_temperature,
+    grid_of,
     held_out_calibration,
     make_model,
     previous_stopping_rule,
@@ -137,3 +139,19 @@ def test_rows_are_cached_per_shard_and_a_grown_set_computes_only_its_new_shards(
     _shard(root, 1, 3, fused=1)
     again, tags = per_shard(root, folder, None, compute)
     assert seen == [5, 3, 1] and len(again) == 6
+
+
+def test_a_recorded_grid_is_taken_back_only_for_the_same_wide_set_and_without_an_mlp_row():
+    rows = [{"candidate": "encoder logreg C=0.03", "held_out": {"g": 0.6}, "mean": 0.6},
+            {"candidate": "encoder+size logreg C=0.1", "held_out": {"g": 0.7}, "mean": 0.7},
+            {"candidate": "encoder+size mlp", "held_out": {"g": 0.8}, "mean": 0.8}]  # fmt: skip
+    grid = {"descriptors": ["size"], "model": "logreg", "C": 0.1}
+    fitted = {"configurations": 10, "candidates": rows, "grid": grid,
+              "recipe": {**grid, "model": "mlp", "C": 0.0}}  # fmt: skip
+    table, mean, best = grid_of({"provenance": {"classifier": fitted}}, 10)
+    assert [r["candidate"] for r in table] == [r["candidate"] for r in rows[:2]]
+    assert (best.descriptors, best.model, best.C, mean) == (("size",), "logreg", 0.1, 0.7)
+    with pytest.raises(ValueError, match="configurations"):
+        grid_of({"provenance": {"classifier": fitted}}, 11)
+    assert "temperature" not in calibration_options("mlp")
+    assert calibration_options("svm") == ["sigmoid"]
