@@ -54,7 +54,8 @@ MAX_GROUP_LOSS = 0.01
 
 
 def variants(seed: int = 0) -> dict[str, BaseEstimator]:
-    """Every model tried, untrained, by name; the shipped one first."""
+    """Every model tried, untrained, by name; the shipped one first. The MLP is the one
+    `bundles.wide` fits (`make_model("mlp")`, its seed fixed at 0), not drawn from `seed`."""
 
     def logreg(**kw: Any) -> LogisticRegression:
         return LogisticRegression(C=0.03, max_iter=5000, **kw)
