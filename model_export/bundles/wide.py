@@ -464,7 +464,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         chosen = Candidate(best.descriptors, "mlp", 0.0)
         acc = held_out_accuracy(features, labels, groups, chosen)
         best_mean = float(np.mean(list(acc.values())))
-        table = [r for r in table if r["candidate"] != chosen.name]
         table.append({"candidate": chosen.name, "held_out": acc, "mean": round(best_mean, 4)})
         print(f"  {chosen.name:36s} mean held-out {best_mean:.4f}", flush=True)
     options = calibration_options(chosen.model)
