@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from joblib import Parallel, delayed
 from scipy.optimize import minimize_scalar
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.linear_model import LogisticRegression
 from sklearn.neural_network import MLPClassifier
@@ -109,6 +109,22 @@ def make_model(model: str, C: float) -> BaseEstimator:
     return make_pipeline(StandardScaler(), LogisticRegression(C=C, max_iter=5000))
 
 
+def fit_model(model: BaseEstimator, x: np.ndarray, labels: np.ndarray) -> BaseEstimator:
+    """`model` (from `make_model`) fitted on (x, labels). The MLP's early stopping holds out a
+    tenth of the fit, and sklearn refuses a held-out part of fewer than two rows: a fit of ten
+    rows or fewer (a fold of a small replica set) holds out two rows instead. Any larger fit is
+    untouched."""
+    last = model.steps[-1][1] if isinstance(model, Pipeline) else model
+    if (isinstance(last, MLPClassifier) and last.early_stopping
+            and np.ceil(last.validation_fraction * len(labels)) < 2):  # fmt: skip
+        if len(labels) < 4:
+            raise ValueError(f"an MLP needs at least 4 rows to fit, got {len(labels)}")
+        model = clone(model)
+        last = model.steps[-1][1] if isinstance(model, Pipeline) else model
+        last.set_params(validation_fraction=1.5 / len(labels))  # its ceiling: two rows
+    return model.fit(x, labels)
+
+
 def columns(descriptors: tuple[str, ...], encoder: bool = True) -> np.ndarray:
     """Columns of the full feature matrix (encoder, then every one of `DESCRIPTORS` in order)
     that a bundle naming `descriptors` computes, in the order it computes them (without the
@@ -135,7 +151,7 @@ def held_out_accuracy(
     x = features[:, columns(c.descriptors)]
     out = {}
     for name, g in groups.items():
-        model = make_model(c.model, c.C).fit(x[~g], labels[~g])
+        model = fit_model(make_model(c.model, c.C), x[~g], labels[~g])
         out[name] = float((model.predict(x[g]) == labels[g]).mean())
     return out
 
@@ -155,7 +171,7 @@ def fit_recipe(x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
             raise ValueError(
                 "only the logistic regression and the MLP have probabilities of their own"
             )
-        return make_model(c.model, c.C).fit(x, labels)
+        return fit_model(make_model(c.model, c.C), x, labels)
     if calibration == "temperature":
         if c.model != "logreg":
             raise ValueError("a temperature scales a logistic regression's logits")

@@ -26,6 +26,7 @@ from model_export.bundles.wide import (
     Candidate,
     add_wide_arguments,
     columns,
+    fit_model,
     make_model,
     served_features,
 )
@@ -54,7 +55,7 @@ def curve(features: np.ndarray, tags: dict[str, np.ndarray], recipe: Candidate,
         out[name] = {}
         for key, subset in subsets.items():
             train = ~held & subset
-            model = make_model(recipe.model, recipe.C).fit(x[train], labels[train])
+            model = fit_model(make_model(recipe.model, recipe.C), x[train], labels[train])
             acc = float((model.predict(x[held]) == labels[held]).mean())
             n = int(train.sum())
             out[name][key] = {"accuracy": round(acc, 4), "configurations": n}

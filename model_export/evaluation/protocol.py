@@ -24,6 +24,7 @@ import numpy as np
 from sklearn.metrics import confusion_matrix
 
 from model_export.bundles.svm import C_GRID, Split, choose_c, linear_svm
+from model_export.bundles.wide import fit_model
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,7 @@ def held_out_predictions(
             inner = protocol_splits(labels[train], items[train])
             C, _ = choose_c(features[train], labels[train], inner, grid)
         chosen.append(C)
-        predictions.append(make(C).fit(features[train], labels[train]).predict(features[test]))
+        fitted = fit_model(make(C), features[train], labels[train])
+        predictions.append(fitted.predict(features[test]))
         truths.append(labels[test])
     return truths, predictions, tuple(chosen)

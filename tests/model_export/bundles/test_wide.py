@@ -12,6 +12,7 @@ from model_export.bundles.scoring import ece_noise_floor, expected_calibration_e
 from model_export.bundles.wide import (
     Candidate,
     calibration_options,
+    fit_model,
     fit_recipe,
     fit_temperature,
     grid_of,
@@ -155,3 +156,21 @@ def test_a_recorded_grid_is_taken_back_only_for_the_same_wide_set_and_without_an
         grid_of({"provenance": {"classifier": fitted}}, 11)
     assert "temperature" not in calibration_options("mlp")
     assert calibration_options("svm") == ["sigmoid"]
+
+
+def test_the_mlp_fits_a_fold_too_small_for_its_early_stopping_tenth_and_a_larger_fit_is_untouched():
+    rng = np.random.default_rng(3)
+    means = rng.normal(0.0, 2.0, (5, 8))
+    y = np.array(["a", "b", "c", "d", "e"] * 2)  # 10 rows: a tenth holds one
+    x = means[np.searchsorted(np.unique(y), y)] + rng.normal(0.0, 0.5, (10, 8))
+    with pytest.raises(ValueError, match="validation set is too small"):  # sklearn alone
+        make_model("mlp", 0.0).fit(x, y)
+    model = make_model("mlp", 0.0)
+    small = fit_model(model, x, y)
+    assert small is not model and small[-1].validation_fraction == 0.15
+    assert model[-1].validation_fraction == 0.1
+    assert (small.predict(x) == y).mean() >= 0.8
+    big_y = np.array(["a", "b", "c", "d", "e"] * 3)  # 15 rows: a tenth holds two
+    big_x = means[np.searchsorted(np.unique(big_y), big_y)] + rng.normal(0.0, 0.5, (15, 8))
+    big = make_model("mlp", 0.0)
+    assert fit_model(big, big_x, big_y) is big and big[-1].early_stopping
