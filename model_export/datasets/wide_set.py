@@ -19,6 +19,12 @@ From configuration 10,000 on (`DRAW2_START`, the second draw) the family is half
 below the horizontal, a wider stance, raised collars, the cloth's resolution). Everything else
 is drawn as before, so configurations below 10,000 are what they always were.
 
+From configuration 18,300 on (`DRAW3_START`, the third draw) the families are drawn as in the
+second, and half of the captures keep only the frames of a partial turn: the longest prefix
+whose wrist angles cover at most a drawn 150-330° (`turn_prefix`; at least 6 frames), as a
+robot that stops turning early sends them. The other half turn the whole circle. The partial
+turn is drawn from a stream of its own, so nothing else about a configuration moves.
+
 Each configuration is fused by the service's pipeline; 2,048 points of the cloud are kept,
 quantised to 16 bits in the cloud's bounding box, in shards of `--shard` configurations
 (resumable: a shard on disk is never made again). Everything else regenerates from the index.
@@ -40,17 +46,24 @@ from model_export.datasets.captures import hang_config, render_with
 from model_export.datasets.garment_set import GarmentConfig
 from model_export.garments.hanging import GARMENT_CLASSES
 from service.errors import ClientError
+from service.pipeline.capture import Capture
 from service.pipeline.flow import Preprocessing, fuse_capture
+from service.pipeline.session import turn_coverage_deg
 
 ITEM_SEED_BASE = 3_000_000
 DRAW2_START = 10_000
+DRAW3_START = 18_300
+PARTIAL_TURN_SHARE = 0.5
+PARTIAL_TURN_DEG = (150.0, 330.0)
+MIN_PREFIX_FRAMES = 6
 N_POINTS = 2048
 FIELDS = ("label", "item", "family", "solver", "rig", "camera", "grasp")
 
 
 def draw_of(i: int) -> int:
-    """Which draw configuration i belongs to: 1 below `DRAW2_START`, 2 from it on."""
-    return 1 if i < DRAW2_START else 2
+    """Which draw configuration i belongs to: 1 below `DRAW2_START`, 2 from it on, 3 from
+    `DRAW3_START` on."""
+    return 1 if i < DRAW2_START else 2 if i < DRAW3_START else 3
 
 
 def config_of(i: int) -> dict[str, Any]:
@@ -67,8 +80,30 @@ def config_of(i: int) -> dict[str, Any]:
     grasp = grasps[int(rng.integers(len(grasps)))]
     max_frames = int(rng.integers(60, 201)) if rng.random() < 0.3 else None
     rig = "product" if rng.random() < 0.6 else "second"
+    turn_deg = None
+    if draw == 3:
+        turns = np.random.default_rng([i, 0x5EB])
+        if turns.random() < PARTIAL_TURN_SHARE:
+            turn_deg = float(turns.uniform(*PARTIAL_TURN_DEG))
     return {"index": i, "label": cls, "item_seed": item_seed, "family": family, "draw": draw,
-            "solver": solver, "grasp": grasp, "max_frames": max_frames, "rig": rig}  # fmt: skip
+            "solver": solver, "grasp": grasp, "max_frames": max_frames, "rig": rig,
+            "turn_deg": turn_deg}  # fmt: skip
+
+
+def turn_prefix(capture: Capture, max_deg: float) -> Capture:
+    """The capture's longest prefix of frames whose wrist angles cover at most `max_deg` of the
+    circle (`service.pipeline.session.turn_coverage_deg`, as a session counts its turn), and
+    never fewer than `MIN_PREFIX_FRAMES`."""
+    n = len(capture.depth)
+    keep = min(n, MIN_PREFIX_FRAMES)
+    while keep < n and turn_coverage_deg(capture.T_world_gripper[: keep + 1]) <= max_deg:
+        keep += 1
+    return Capture(
+        depth=capture.depth[:keep],
+        intrinsics=capture.intrinsics,
+        T_world_camera=capture.T_world_camera[:keep],
+        T_world_gripper=capture.T_world_gripper[:keep],
+    )
 
 
 def quantise(points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -92,6 +127,8 @@ def make_row(i: int) -> dict[str, Any]:
     v, faces = hang_config(g, c["solver"], c["family"], wide=True, max_frames=c["max_frames"],
                            draw=c["draw"])  # fmt: skip
     capture, camera = render_with(c["rig"], v, faces, 36, np.random.default_rng([i, 0x5E9]))
+    if c["turn_deg"] is not None:
+        capture = turn_prefix(capture, c["turn_deg"])
     row = {**c, "camera": camera, "item": f"wide-{c['label']}-{c['item_seed']}"}
     try:
         points = fuse_capture(capture, Preprocessing())

@@ -4,14 +4,21 @@ import numpy as np
 
 from model_export.datasets.wide_set import (
     DRAW2_START,
+    DRAW3_START,
     ITEM_SEED_BASE,
     config_of,
     dequantise,
+    load_shard,
     load_wide_set,
     quantise,
+    shard_paths,
     synthesise,
+    turn_prefix,
 )
 from model_export.evaluation.sources import Sizes, cases
+from service.pipeline.capture import Capture, Intrinsics
+from service.pipeline.session import turn_coverage_deg
+from tests.conftest import REPO
 
 
 def test_its_items_never_meet_a_benchmark_item():
@@ -55,3 +62,42 @@ def test_a_tiny_run_stores_hanging_clouds_and_resumes(tmp_path):
     assert len(clouds) == 2 and all(c.shape == (2048, 3) for c in clouds)
     assert list(tags["index"]) == [0, 1] and set(tags["label"]) == {"pants"}
     assert all(np.ptp(c[:, 2]) > 0.2 and c[:, 2].max() < 0.1 for c in clouds)  # hanging below
+
+
+def test_the_third_draw_keeps_a_partial_turn_on_half_and_leaves_every_earlier_draw_whole():
+    third = [config_of(i) for i in range(DRAW3_START, DRAW3_START + 2000)]
+    assert {d["draw"] for d in third} == {3}
+    partial = [d["turn_deg"] for d in third if d["turn_deg"] is not None]
+    assert abs(len(partial) / len(third) - 0.5) < 0.04 and min(partial) >= 150.0
+    assert max(partial) <= 330.0
+    assert abs(np.mean([d["family"] == "rest_shape" for d in third]) - 0.5) < 0.04
+    assert all(config_of(i)["turn_deg"] is None for i in range(DRAW3_START - 500, DRAW3_START))
+
+
+def test_stored_configurations_are_what_their_index_still_draws():
+    paths = shard_paths(REPO / "data" / "wide_set")
+    for path in (paths[0], paths[DRAW2_START // 100]):  # a shard of each committed draw
+        _, tags = load_shard(path)
+        for j, i in enumerate(tags["index"]):
+            c = config_of(int(i))
+            assert [str(c[f]) for f in ("label", "family", "solver", "rig", "grasp")] == [
+                str(tags[f][j]) for f in ("label", "family", "solver", "rig", "grasp")
+            ]
+            assert tags["item"][j] == f"wide-{c['label']}-{c['item_seed']}"
+
+
+def _turning(n: int, step_deg: float) -> Capture:
+    a = np.radians(np.arange(n) * step_deg)
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = np.cos(a), -np.sin(a), np.sin(a), np.cos(a)
+    return Capture(np.ones((n, 4, 4), np.float32), Intrinsics(2.0, 2.0, 1.5, 1.5, 4, 4),
+                   np.tile(np.eye(4), (n, 1, 1)), T)  # fmt: skip
+
+
+def test_a_turn_prefix_covers_at_most_its_angle_and_keeps_six_frames_at_least():
+    whole = _turning(36, 10.0)
+    part = turn_prefix(whole, 155.0)
+    assert len(part.depth) == 16 and turn_coverage_deg(part.T_world_gripper) == 150.0
+    assert np.array_equal(part.T_world_gripper, whole.T_world_gripper[:16])
+    assert len(turn_prefix(whole, 20.0).depth) == 6  # the floor
+    assert len(turn_prefix(whole, 360.0).depth) == 36
