@@ -124,8 +124,9 @@ def make_row(i: int) -> dict[str, Any]:
     """Hang, render and fuse configuration i; its quantised 2,048 points and tags."""
     c = config_of(i)
     g = GarmentConfig(c["label"], c["item_seed"], c["grasp"], config_seed=i % 2)
+    shapes = min(c["draw"], 2)  # the third draw's garments are the second's; only its turns differ
     v, faces = hang_config(g, c["solver"], c["family"], wide=True, max_frames=c["max_frames"],
-                           draw=c["draw"])  # fmt: skip
+                           draw=shapes)  # fmt: skip
     capture, camera = render_with(c["rig"], v, faces, 36, np.random.default_rng([i, 0x5E9]))
     if c["turn_deg"] is not None:
         capture = turn_prefix(capture, c["turn_deg"])
