@@ -10,6 +10,7 @@ from model_export.datasets.wide_set import (
     dequantise,
     load_shard,
     load_wide_set,
+    make_row,
     quantise,
     shard_paths,
     synthesise,
@@ -101,3 +102,10 @@ def test_a_turn_prefix_covers_at_most_its_angle_and_keeps_six_frames_at_least():
     assert np.array_equal(part.T_world_gripper, whole.T_world_gripper[:16])
     assert len(turn_prefix(whole, 20.0).depth) == 6  # the floor
     assert len(turn_prefix(whole, 360.0).depth) == 36
+
+
+def test_a_third_draw_rest_shape_with_a_partial_turn_hangs_and_fuses():
+    i = next(i for i in range(DRAW3_START, DRAW3_START + 100)
+             if config_of(i)["family"] == "rest_shape" and config_of(i)["turn_deg"])  # fmt: skip
+    row = make_row(i)
+    assert row["draw"] == 3 and row["n_fused"] > 0 and row["q"].shape == (2048, 3)
