@@ -399,12 +399,13 @@ def run_grid(features: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndar
     return table, best_mean, best
 
 
-def grid_of(manifest: dict[str, Any], configurations: int
+def grid_of(manifest: dict[str, Any], configurations: int, other_set: bool = False
             ) -> tuple[list[dict[str, Any]], float, Candidate]:  # fmt: skip
     """`run_grid`'s answer as a bundle fitted on the same wide set recorded it (the grid's own
-    rows only: a row of the MLP is left out)."""
+    rows only: a row of the MLP is left out), or, with `other_set`, as one fitted on another
+    (a grown) wide set did: its table then scores that set's held-out groups."""
     fitted = manifest["provenance"]["classifier"]
-    if fitted["configurations"] != configurations:
+    if fitted["configurations"] != configurations and not other_set:
         raise ValueError(f"that grid saw {fitted['configurations']} configurations, "
                          f"not these {configurations}")  # fmt: skip
     table = [r for r in fitted["candidates"] if not r["candidate"].endswith(" mlp")]
@@ -463,6 +464,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="a bundle.json fitted on the same wide set: its grid's table and choice are taken "
         "instead of running the grid again",
     )
+    ap.add_argument(
+        "--grid-of-another-set",
+        action="store_true",
+        help="take --grid-from's choice though it was fitted on another wide set (a smaller one "
+        "this set grew from); bundle.json records the configurations its grid saw",
+    )
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
@@ -473,8 +480,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     groups = family_groups(tags)
     if a.grid_from is None:
         table, best_mean, best = run_grid(features, labels, groups, a.workers)
+        grid_configurations = len(labels)
     else:
-        table, best_mean, best = grid_of(json.loads(a.grid_from.read_text()), len(labels))
+        recorded = json.loads(a.grid_from.read_text())
+        table, best_mean, best = grid_of(recorded, len(labels), a.grid_of_another_set)
+        fitted = recorded["provenance"]["classifier"]
+        grid_configurations = int(fitted.get("grid", {}).get("configurations",
+                                                             fitted["configurations"]))  # fmt: skip
     chosen = best
     if a.model == "mlp":
         chosen = Candidate(best.descriptors, "mlp", 0.0)
@@ -530,7 +542,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "calibration": calibration,
             },  # fmt: skip
             "selection": selection,
-            "grid": {"descriptors": list(best.descriptors), "model": best.model, "C": best.C},
+            "grid": {
+                "descriptors": list(best.descriptors),
+                "model": best.model,
+                "C": best.C,
+                "configurations": grid_configurations,
+            },  # fmt: skip
             "candidates": table,
             "held_out_calibrated": calibrations,
             "calibration": f"{calibration}: the lower mean held-out ECE of {options} (nested "

@@ -154,6 +154,8 @@ def test_a_recorded_grid_is_taken_back_only_for_the_same_wide_set_and_without_an
     assert (best.descriptors, best.model, best.C, mean) == (("size",), "logreg", 0.1, 0.7)
     with pytest.raises(ValueError, match="configurations"):
         grid_of({"provenance": {"classifier": fitted}}, 11)
+    grown = grid_of({"provenance": {"classifier": fitted}}, 11, other_set=True)  # asked for
+    assert grown[2] == best and grown[1] == mean
     assert "temperature" not in calibration_options("mlp")
     assert calibration_options("svm") == ["sigmoid"]
 
