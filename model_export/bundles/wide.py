@@ -510,6 +510,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             " (the descriptors by the linear grid; the MLP by the rule of "
             "model_export.evaluation.model_variants, reports/model_variants.md)"
         )
+    if grid_configurations != len(labels):
+        selection += f"; the grid as recorded on {grid_configurations} of these configurations"
     provenance = {
         "what": "default bundle: the paper bundle's pretrained encoder, frozen, with descriptors "
         f"{list(chosen.descriptors)} and a {chosen.model} fitted on the wide training set, chosen "
