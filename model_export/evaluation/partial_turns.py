@@ -53,6 +53,12 @@ def _held_out(model: str, C: float, x: np.ndarray, labels: np.ndarray, train: np
             for k, m in scored.items()}  # fmt: skip
 
 
+def _mean(values: list[float]) -> float:
+    """The mean over the groups that hold such captures (a group without any scores NaN)."""
+    kept = [v for v in values if not np.isnan(v)]
+    return round(float(np.mean(kept)), 4) if kept else float("nan")
+
+
 def adopt(means: dict[str, dict[str, float]]) -> bool:
     """The rule: whole turns lose at most `MAX_WHOLE_LOSS`, partial turns gain at least
     `MIN_PARTIAL_GAIN` (means over the held-out groups)."""
@@ -126,7 +132,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     held: dict[str, dict[str, dict[str, float]]] = {WITHOUT: {}, WITH: {}}
     for (fit, name), acc in zip(keys, done, strict=True):
         held[fit][name] = {k: round(v, 4) for k, v in acc.items()}
-    means = {fit: {part: round(float(np.nanmean([v[part] for v in held[fit].values()])), 4)
+    means = {fit: {part: _mean([v[part] for v in held[fit].values()])
                    for part in ("whole turns", "partial turns")} for fit in held}  # fmt: skip
     for fit in held:
         print(f"  {fit:24s} whole {means[fit]['whole turns']:.4f} "

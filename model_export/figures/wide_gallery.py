@@ -4,7 +4,8 @@
         --out reports/figures/wide_set_gallery.png
 
 One row per class, the first stored configurations of each family/solver/rig and draw (the
-second draw's rest shapes have dropped arms, wider stances, collars), fused clouds seen from the
+second draw's rest shapes have dropped arms, wider stances, collars), and in the last column the
+first of the third draw's partial turns (its turn in the title), fused clouds seen from the
 side (x-z, gripper at the top).
 """
 
@@ -19,10 +20,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from model_export.datasets.wide_set import draw_of, load_wide_set  # noqa: E402
+from model_export.datasets.wide_set import config_of, draw_of, load_wide_set  # noqa: E402
 from model_export.garments.hanging import GARMENT_CLASSES  # noqa: E402
 
-COLUMNS = 8
+COLUMNS = 9
 
 
 def render_gallery(root: Path, out: Path) -> Path:
@@ -30,12 +31,19 @@ def render_gallery(root: Path, out: Path) -> Path:
     fig, axes = plt.subplots(len(GARMENT_CLASSES), COLUMNS, figsize=(1.9 * COLUMNS, 2.6 * 5))
     for r, cls in enumerate(GARMENT_CLASSES):
         first: dict[tuple[str, str, str, int], int] = {}
+        partial = None
         for j in np.flatnonzero(tags["label"] == cls):
-            kind = (str(tags["rig"][j]), str(tags["family"][j]), str(tags["solver"][j]),
-                    draw_of(int(tags["index"][j])))  # fmt: skip
+            draw = draw_of(int(tags["index"][j]))
+            if draw == 3:
+                if partial is None and config_of(int(tags["index"][j]))["turn_deg"] is not None:
+                    partial = int(j)
+                continue
+            kind = (str(tags["rig"][j]), str(tags["family"][j]), str(tags["solver"][j]), draw)
             first.setdefault(kind, int(j))
         # Every family, solver and draw on the product's rig first, then on the second rig.
-        picks = [first[k] for k in sorted(first, key=lambda k: (k[0] != "product", k))][:COLUMNS]
+        ordered = [first[k] for k in sorted(first, key=lambda k: (k[0] != "product", k))]
+        tail = [partial] if partial is not None else []
+        picks = ordered[: COLUMNS - len(tail)] + tail
         for c, ax in enumerate(axes[r]):
             ax.set_xticks([])
             ax.set_yticks([])
@@ -45,9 +53,12 @@ def render_gallery(root: Path, out: Path) -> Path:
             p = clouds[k]
             ax.scatter(p[:, 0], p[:, 2], s=0.3, c=p[:, 1], cmap="coolwarm")
             ax.set_aspect("equal")
+            turn = config_of(int(tags["index"][k]))["turn_deg"]
             ax.set_title(f"{cls}: {tags['family'][k]}, {tags['solver'][k]}, "
                          f"draw {draw_of(int(tags['index'][k]))}\n"
-                         f"{tags['camera'][k]}, {tags['grasp'][k]} grasp", fontsize=6)  # fmt: skip
+                         f"{tags['camera'][k]}, {tags['grasp'][k]} grasp"
+                         + (f", {turn:.0f}° turn" if turn is not None else ""),
+                         fontsize=6)  # fmt: skip
     fig.suptitle(f"Wide training set (synthetic): {len(clouds)} fused clouds stored", fontsize=9)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)

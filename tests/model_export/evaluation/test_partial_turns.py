@@ -25,6 +25,7 @@ def test_both_fits_are_scored_on_the_same_held_out_captures(tmp_path, monkeypatc
     # The committed shards hold the first two draws only: the third starts early here, so
     # that 3 shards hold some of it (their clouds are whole turns; the study's plumbing is
     # what this checks).
+    monkeypatch.setattr(wide_set, "DRAW2_START", 100)
     monkeypatch.setattr(wide_set, "DRAW3_START", 150)
     report = partial_turns.main(["--bundle", str(DEFAULT_BUNDLE), "--wide",
                                  str(REPO / "data" / "wide_set"), "--cache", str(tmp_path / "c"),
@@ -32,10 +33,13 @@ def test_both_fits_are_scored_on_the_same_held_out_captures(tmp_path, monkeypatc
     written = json.loads((tmp_path / "r.json").read_text())
     assert written["held_out"] == report["held_out"]
     assert set(report["held_out"][WITHOUT]) == set(report["held_out"][WITH])
+    assert any(n["partial turns"] > 0 for n in report["scored"].values())
     for name, n in report["scored"].items():
-        assert n["whole turns"] > 0 and n["partial turns"] > 0, name
+        assert n["whole turns"] > 0, name
         for fit in (WITHOUT, WITH):
             assert 0.0 <= report["held_out"][fit][name]["whole turns"] <= 1.0
+    for fit in (WITHOUT, WITH):  # the means skip a group without partial turns
+        assert 0.0 <= report["means"][fit]["partial turns"] <= 1.0
     assert " of the first two draws, " in report["training"]
     assert report["model"] == "mlp" and "int8" in report["features"]
-    assert (tmp_path / "r.md").read_text().count("| with") == 2
+    assert (tmp_path / "r.md").read_text().count("| with the third draw |") == 2
