@@ -9,7 +9,7 @@ default's recipe (`bundles.wide.make_model` of the shipped model on the default 
 features: int8 encoder over four turned draws, size and FPFH) is fitted twice for each wide-set
 group held out (`family_groups`: a design family with its solver, or a rig):
 
-- without the third draw (the default bundle's training set);
+- without the third draw (the first two draws: the training set the choices before it saw);
 - with it.
 
 Both are scored on the same held-out captures, split in two: the first two draws' (whole
