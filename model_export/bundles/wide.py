@@ -114,14 +114,17 @@ def fit_model(model: BaseEstimator, x: np.ndarray, labels: np.ndarray) -> BaseEs
     tenth of the fit, and sklearn refuses a held-out part of fewer than two rows: a fit of ten
     rows or fewer (a fold of a small replica set) holds out two rows instead. Any larger fit is
     untouched."""
-    last = model.steps[-1][1] if isinstance(model, Pipeline) else model
-    if (isinstance(last, MLPClassifier) and last.early_stopping
-            and np.ceil(last.validation_fraction * len(labels)) < 2):  # fmt: skip
+
+    def last(m: BaseEstimator) -> BaseEstimator:
+        return m.steps[-1][1] if isinstance(m, Pipeline) else m
+
+    mlp = last(model)
+    if (isinstance(mlp, MLPClassifier) and mlp.early_stopping
+            and np.ceil(mlp.validation_fraction * len(labels)) < 2):  # fmt: skip
         if len(labels) < 4:
             raise ValueError(f"an MLP needs at least 4 rows to fit, got {len(labels)}")
         model = clone(model)
-        last = model.steps[-1][1] if isinstance(model, Pipeline) else model
-        last.set_params(validation_fraction=1.5 / len(labels))  # its ceiling: two rows
+        last(model).set_params(validation_fraction=1.5 / len(labels))  # its ceiling: two rows
     return model.fit(x, labels)
 
 
