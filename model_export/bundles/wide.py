@@ -51,10 +51,14 @@ from model_export.training.quantize import quantized
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.descriptors import DESCRIPTORS, SIZE_BANDS
 from service.pipeline.encoder import FEATURE_DIM
+from service.pipeline.ensemble import SeedEnsemble
 
 DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("fpfh",), ("size", "fpfh"))
 MODELS = ("svm", "logreg")
-PROBABILISTIC = ("logreg", "mlp")  # models with probabilities (and logits) of their own
+PROBABILISTIC = ("logreg", "mlp", "mlp5")  # models with probabilities (and logits) of their own
+# Models whose regularisation is `make_model`'s own (no C): the MLP and its seed ensemble.
+WITHOUT_C = ("mlp", "mlp5")
+ENSEMBLE_SEEDS = 5
 C_GRID = (0.001, 0.003, 0.01, 0.03, 0.1)
 # "none": a logistic regression's own probabilities; "sigmoid": per class, fitted on each
 # held-out group in turn, the group models averaged; "temperature": one temperature for the
@@ -89,23 +93,24 @@ class Candidate:
     @property
     def name(self) -> str:
         features = f"encoder{''.join('+' + d for d in self.descriptors)}"
-        if self.model == "mlp":  # no C: its regularisation is `make_model`'s
-            return f"{features} mlp"
+        if self.model in WITHOUT_C:  # no C: its regularisation is `make_model`'s
+            return f"{features} {self.model}"
         return f"{features} {self.model} C={self.C:g}"
 
 
 def make_model(model: str, C: float) -> BaseEstimator:
     """An untrained classifier on standardised features: a linear SVM or logistic regression
-    of that C, or "mlp", the multi-layer perceptron of `model_export.evaluation.model_variants`
-    (one hidden layer of 256, L2 1e-2, early stopping on a tenth of the fit; C unused)."""
+    of that C, "mlp", the multi-layer perceptron of `model_export.evaluation.model_variants`
+    (one hidden layer of 256, L2 1e-2, early stopping on a tenth of the fit; C unused), or
+    "mlp5", `ENSEMBLE_SEEDS` of those MLPs from seeds 0, 1, ... (`pipeline.ensemble`)."""
     if model == "svm":
         return linear_svm(C)
-    if model == "mlp":
-        return make_pipeline(
-            StandardScaler(),
-            MLPClassifier(hidden_layer_sizes=(256,), alpha=1e-2, early_stopping=True,
-                          max_iter=300, random_state=0),
-        )  # fmt: skip
+    if model in WITHOUT_C:
+        mlp = MLPClassifier(hidden_layer_sizes=(256,), alpha=1e-2, early_stopping=True,
+                            max_iter=300, random_state=0)  # fmt: skip
+        if model == "mlp5":
+            return make_pipeline(StandardScaler(), SeedEnsemble(mlp, ENSEMBLE_SEEDS))
+        return make_pipeline(StandardScaler(), mlp)
     return make_pipeline(StandardScaler(), LogisticRegression(C=C, max_iter=5000))
 
 
@@ -116,7 +121,8 @@ def fit_model(model: BaseEstimator, x: np.ndarray, labels: np.ndarray) -> BaseEs
     untouched."""
 
     def last(m: BaseEstimator) -> BaseEstimator:
-        return m.steps[-1][1] if isinstance(m, Pipeline) else m
+        final = m.steps[-1][1] if isinstance(m, Pipeline) else m
+        return final.estimator if isinstance(final, SeedEnsemble) else final  # its members'
 
     mlp = last(model)
     if (isinstance(mlp, MLPClassifier) and mlp.early_stopping
@@ -384,6 +390,16 @@ def study_parser(doc: str | None, out: Path, shards: bool = True) -> argparse.Ar
     return ap
 
 
+def study_features(a: argparse.Namespace) -> tuple[np.ndarray, dict, Any, np.ndarray, dict]:
+    """A study's inputs from its parsed `study_parser` arguments (and `--workers`): the wide set's
+    features as the default bundle serves them (int8 encoder, four turned draws), its tags, the
+    preprocessing, the labels, and the family groups that are neither empty nor everything."""
+    features, tags, prep, _ = served_features(a.wide, a.encoder_bundle / "encoder.onnx", a.cache,
+                                              a.workers, 4, True, True, a.shards)  # fmt: skip
+    groups = {k: g for k, g in family_groups(tags).items() if g.any() and not g.all()}
+    return features, tags, prep, tags["label"].astype(str), groups
+
+
 def run_grid(features: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
              workers: int) -> tuple[list[dict[str, Any]], float, Candidate]:  # fmt: skip
     """Every candidate of the grid scored by leave one group out: the table, and the best
@@ -411,7 +427,11 @@ def grid_of(manifest: dict[str, Any], configurations: int, other_set: bool = Fal
     if fitted["configurations"] != configurations and not other_set:
         raise ValueError(f"that grid saw {fitted['configurations']} configurations, "
                          f"not these {configurations}")  # fmt: skip
-    table = [r for r in fitted["candidates"] if not r["candidate"].endswith(" mlp")]
+    table = [
+        r
+        for r in fitted["candidates"]
+        if not r["candidate"].endswith(tuple(f" {m}" for m in WITHOUT_C))
+    ]
     grid = fitted.get("grid", fitted["recipe"])
     best = Candidate(tuple(grid["descriptors"]), grid["model"], float(grid["C"]))
     return table, float(next(r["mean"] for r in table if r["candidate"] == best.name)), best
@@ -423,7 +443,7 @@ def calibration_options(model: str) -> list[str]:
     sigmoids alone (it has no probabilities of its own)."""
     if model == "logreg":
         return list(CALIBRATIONS)
-    if model == "mlp":
+    if model in WITHOUT_C:
         return [k for k in CALIBRATIONS if k != "temperature"]
     return ["sigmoid"]
 
@@ -455,10 +475,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     ap.add_argument(
         "--model",
-        choices=("grid", "mlp"),
+        choices=("grid", *WITHOUT_C),
         default="grid",
-        help="grid: the grid's best candidate; mlp: the MLP (`make_model`), which "
-        "model_export.evaluation.model_variants' rule chose, on the grid's descriptors",
+        help="grid: the grid's best candidate; mlp: the MLP (`make_model`), or mlp5, its seed "
+        "ensemble, which model_export.evaluation.model_variants' rule chose, on the grid's "
+        "descriptors",
     )
     ap.add_argument(
         "--grid-from",
@@ -491,8 +512,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         grid_configurations = int(fitted.get("grid", {}).get("configurations",
                                                              fitted["configurations"]))  # fmt: skip
     chosen = best
-    if a.model == "mlp":
-        chosen = Candidate(best.descriptors, "mlp", 0.0)
+    if a.model in WITHOUT_C:
+        chosen = Candidate(best.descriptors, a.model, 0.0)
         acc = held_out_accuracy(features, labels, groups, chosen)
         best_mean = float(np.mean(list(acc.values())))
         table.append({"candidate": chosen.name, "held_out": acc, "mean": round(best_mean, 4)})
@@ -508,9 +529,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     prep = replace(full_prep, descriptors=chosen.descriptors)
     paper = json.loads((a.encoder_bundle / "bundle.json").read_text())
     selection = "leave one family out: mean accuracy over the held-out groups"
-    if chosen.model == "mlp":
+    if chosen.model in WITHOUT_C:
         selection += (
-            " (the descriptors by the linear grid; the MLP by the rule of "
+            f" (the descriptors by the linear grid; the {chosen.model} by the rule of "
             "model_export.evaluation.model_variants, reports/model_variants.md)"
         )
     if grid_configurations != len(labels):

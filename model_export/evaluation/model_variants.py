@@ -25,6 +25,7 @@ foreign meshes reach nothing here. Writes reports/model_variants.{json,md}.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,11 +42,10 @@ from tqdm import tqdm
 from model_export.bundles.wide import (
     columns,
     make_model,
-    served_features,
+    study_features,
     study_parser,
     write_study,
 )
-from model_export.datasets.wide_set import family_groups
 
 SHIPPED = "logistic regression C=0.03 (shipped)"
 DESCRIPTORS = ("size", "fpfh")
@@ -82,11 +82,12 @@ def _held_out(name: str, x: np.ndarray, labels: np.ndarray, held: np.ndarray) ->
     return float((model.predict(x[held]) == labels[held]).mean())
 
 
-def adopt(rows: list[dict[str, Any]]) -> str:
-    """The variant the rule picks: the shipped one unless another gains `MIN_GAIN` in mean
-    held-out accuracy and loses no more than `MAX_GROUP_LOSS` on any group (the best such)."""
-    shipped = next(r for r in rows if r["variant"] == SHIPPED)
-    best, best_mean = SHIPPED, shipped["mean"]
+def adopt(rows: list[dict[str, Any]], reference: str = SHIPPED) -> str:
+    """The variant the rule picks: the `reference` (the shipped one) unless another gains
+    `MIN_GAIN` in mean held-out accuracy and loses no more than `MAX_GROUP_LOSS` on any group
+    (the best such)."""
+    shipped = next(r for r in rows if r["variant"] == reference)
+    best, best_mean = reference, shipped["mean"]
     for r in rows:
         gain = r["mean"] - shipped["mean"]
         worst = min(r["held_out"][g] - shipped["held_out"][g] for g in shipped["held_out"])
@@ -95,8 +96,52 @@ def adopt(rows: list[dict[str, Any]]) -> str:
     return best
 
 
+def held_out_table(rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown rows: one per variant, its mean and each group's held-out accuracy."""
+    groups = list(rows[0]["held_out"])
+    lines = ["| model | mean | " + " | ".join(groups) + " |", "|---|---|" + "---|" * len(groups)]
+    for r in rows:
+        cells = " | ".join(f"{r['held_out'][g]:.3f}" for g in groups)
+        lines.append(f"| {r['variant']} | {r['mean']:.4f} | {cells} |")
+    return lines
+
+
+def rule_text(report: dict[str, Any], what: str) -> str:
+    """The report's rule and its choice, in a sentence (`what` the shipped one is)."""
+    return (
+        f"Rule (fixed before the run): replace the shipped {what} only with a variant at least "
+        f"{report['rule']['min_gain']:.2f} above it in mean held-out accuracy and at most "
+        f"{report['rule']['max_group_loss']:.2f} below it on every group. "
+        f"**Chosen: {report['chosen']}.**"
+    )
+
+
+def score_variants(
+    held_out: Callable[[str, np.ndarray, np.ndarray, np.ndarray], Any],
+    names: list[str], x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray],
+    workers: int,
+) -> dict[tuple[str, str], Any]:  # fmt: skip
+    """`held_out(name, x, labels, held)` of every variant and group, `workers` side by side."""
+    jobs = [(n, g) for n in names for g in groups]
+    scores = Parallel(n_jobs=workers)(
+        delayed(held_out)(n, x, labels, groups[g]) for n, g in tqdm(jobs, desc="variant x group")
+    )
+    return dict(zip(jobs, scores, strict=True))
+
+
+def variant_rows(accuracy: dict[tuple[str, str], float]) -> list[dict[str, Any]]:
+    """One row per variant (in the order scored): its held-out accuracy per group and mean."""
+    rows = []
+    for n in dict.fromkeys(name for name, _ in accuracy):
+        acc = {g: round(s, 4) for (m, g), s in accuracy.items() if m == n}
+        rows.append(
+            {"variant": n, "held_out": acc, "mean": round(float(np.mean(list(acc.values()))), 4)}
+        )
+        print(f"  {n:58s} mean held-out {rows[-1]['mean']:.4f}", flush=True)
+    return rows
+
+
 def markdown(report: dict[str, Any]) -> str:
-    groups = list(report["variants"][0]["held_out"])
     lines = [
         "# Other classifiers on the default bundle's features",
         "",
@@ -105,18 +150,9 @@ def markdown(report: dict[str, Any]) -> str:
         "features cached). Features: " + report["features"] + ". Each group held out in turn, "
         "fitted on the rest; accuracy on the held-out group.",
         "",
-        "| model | mean | " + " | ".join(groups) + " |",
-        "|---|---|" + "---|" * len(groups),
-    ]
-    for r in report["variants"]:
-        cells = " | ".join(f"{r['held_out'][g]:.3f}" for g in groups)
-        lines.append(f"| {r['variant']} | {r['mean']:.4f} | {cells} |")
-    lines += [
+        *held_out_table(report["variants"]),
         "",
-        f"Rule (fixed before the run): replace the shipped model only with a variant at least "
-        f"{report['rule']['min_gain']:.2f} above it in mean held-out accuracy and at most "
-        f"{report['rule']['max_group_loss']:.2f} below it on every group. "
-        f"**Chosen: {report['chosen']}.**",
+        rule_text(report, "model"),
         "",
     ]
     return "\n".join(lines)
@@ -127,23 +163,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     started = time.perf_counter()
-    features, tags, prep, _ = served_features(a.wide, a.encoder_bundle / "encoder.onnx", a.cache,
-                                              a.workers, 4, True, True, a.shards)  # fmt: skip
-    labels = tags["label"].astype(str)
-    groups = {k: g for k, g in family_groups(tags).items() if g.any() and not g.all()}
+    features, _, prep, labels, groups = study_features(a)
     x = features[:, columns(DESCRIPTORS)]
-    names = list(variants())
-    jobs = [(n, g) for n in names for g in groups]
-    scores = Parallel(n_jobs=a.workers)(
-        delayed(_held_out)(n, x, labels, groups[g]) for n, g in tqdm(jobs, desc="variant x group")
-    )
-    rows = []
-    for n in names:
-        acc = {g: round(s, 4) for (m, g), s in zip(jobs, scores, strict=True) if m == n}
-        rows.append(
-            {"variant": n, "held_out": acc, "mean": round(float(np.mean(list(acc.values()))), 4)}
-        )
-        print(f"  {n:58s} mean held-out {rows[-1]['mean']:.4f}", flush=True)
+    rows = variant_rows(score_variants(_held_out, list(variants()), x, labels, groups, a.workers))
     report = {
         "selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
         "features": f"encoder (int8, {prep.test_time_samples} turned draws) + size + FPFH, "

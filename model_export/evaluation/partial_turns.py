@@ -34,12 +34,11 @@ from model_export.bundles.wide import (
     columns,
     fit_model,
     make_model,
-    served_features,
+    study_features,
     study_parser,
     write_study,
 )
 from model_export.datasets import wide_set
-from model_export.datasets.wide_set import family_groups
 
 MAX_WHOLE_LOSS = 0.005
 MIN_PARTIAL_GAIN = 0.01
@@ -113,13 +112,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     recipe = json.loads((a.bundle / "bundle.json").read_text())["provenance"]["classifier"][
         "recipe"
     ]
-    features, tags, prep, _ = served_features(a.wide, a.encoder_bundle / "encoder.onnx", a.cache,
-                                              a.workers, 4, True, True, a.shards)  # fmt: skip
-    labels = tags["label"].astype(str)
+    features, tags, prep, labels, groups = study_features(a)
     index = tags["index"].astype(int)
     third = index >= wide_set.DRAW3_START
     partial = np.array([wide_set.config_of(int(i))["turn_deg"] is not None for i in index])
-    groups = {k: g for k, g in family_groups(tags).items() if g.any() and not g.all()}
     x = features[:, columns(tuple(recipe["descriptors"]))]
     jobs, keys = [], []
     for name, g in groups.items():
