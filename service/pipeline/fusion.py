@@ -23,7 +23,12 @@ class FusionConfig:
     sdf_trunc_m: float = 3 * 2.0 / 256
     depth_max_m: float = 6.0
     weight_threshold: float = 1.0
-    block_count: int = 8192
+    # The voxel-block hash map's initial capacity (8^3 voxels a block). It grows when a capture
+    # touches more, to the same cloud (tested), so this sets only the up-front allocation: a
+    # garment touches about 600-1,500 blocks, and 2,048 blocks of two float32 channels (8 MB)
+    # stay on the allocator's heap from request to request, where the region's whole volume
+    # (8,192 blocks, 33 MB) was mapped and zeroed afresh each time (20-40 ms of a request).
+    block_count: int = 2048
 
 
 def gravity_frame_poses(T_world_camera: np.ndarray, T_world_gripper: np.ndarray) -> np.ndarray:

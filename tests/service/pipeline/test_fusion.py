@@ -34,3 +34,19 @@ def test_points_inside_the_gripper_ball_are_removed():
     cap = sphere_capture(n_frames=8, centre_gripper_m=(0.0, 0.0, -0.1), radius_m=0.08)
     points = fuse_capture(cap, Preprocessing(), Region(gripper_ball_radius_m=0.12))
     assert np.linalg.norm(points, axis=1).min() > 0.12 - 0.02
+
+
+def test_a_hash_map_smaller_than_the_surface_grows_to_the_same_cloud():
+    from dataclasses import replace
+
+    from service.pipeline.flow import segment_and_cut
+    from service.pipeline.fusion import fuse_crops, gravity_frame_poses
+
+    cap = sphere_capture(n_frames=12)
+    prep = Preprocessing()
+    crops, _ = segment_and_cut(cap, prep.region, prep.support)
+    poses = gravity_frame_poses(cap.T_world_camera, cap.T_world_gripper)
+    small = fuse_crops(crops, poses, replace(prep.fusion, block_count=16))
+    large = fuse_crops(crops, poses, replace(prep.fusion, block_count=8192))
+    assert small.shape[0] > 1000
+    np.testing.assert_array_equal(small, large)
