@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from joblib import Parallel, delayed
 from scipy.optimize import minimize
 from sklearn.base import BaseEstimator
 from sklearn.covariance import LedoitWolf
@@ -64,19 +65,26 @@ def fit_temperature_curve(logits: np.ndarray, distance: np.ndarray, truth: np.nd
     return float(best.x[0]), float(best.x[1])
 
 
-def held_out_logits(
-    make: Callable[[], BaseEstimator], x: np.ndarray, labels: np.ndarray, splits: list[Split]
+def _held_out_part(
+    make: Callable[[], BaseEstimator], x: np.ndarray, labels: np.ndarray, split: Split
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    train, test = split
+    part = make().fit(x[train], labels[train])
+    location, whitening, d0 = distance_statistics(part, x[train])
+    probe = NoveltyTemperature(part, location, whitening, d0, 0.0, 0.0)
+    logits = logits_of(part[-1], part[:-1].transform(x[test]))
+    return logits, probe.distance(x[test]), np.searchsorted(part.classes_, labels[test])
+
+
+def held_out_logits(
+    make: Callable[[], BaseEstimator], x: np.ndarray, labels: np.ndarray, splits: list[Split],
+    workers: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Pooled (logits, distance relative to the split's training median, truth index) of every
-    split's test part, predicted by a model fitted on its training part."""
-    logits, distance, truth = [], [], []
-    for train, test in splits:
-        part = make().fit(x[train], labels[train])
-        location, whitening, d0 = distance_statistics(part, x[train])
-        probe = NoveltyTemperature(part, location, whitening, d0, 0.0, 0.0)
-        logits.append(logits_of(part[-1], part[:-1].transform(x[test])))
-        distance.append(probe.distance(x[test]))
-        truth.append(np.searchsorted(part.classes_, labels[test]))
+    split's test part, predicted by a model fitted on its training part; `workers` splits fitted
+    side by side (each fit is its own, so the numbers do not depend on it)."""
+    parts = Parallel(n_jobs=workers)(delayed(_held_out_part)(make, x, labels, s) for s in splits)
+    logits, distance, truth = zip(*parts, strict=True)
     return np.concatenate(logits), np.concatenate(distance), np.concatenate(truth)
 
 
@@ -85,10 +93,11 @@ def fit_novelty(
     x: np.ndarray,
     labels: np.ndarray,
     splits: list[Split],
+    workers: int = 1,
 ) -> NoveltyTemperature:
     """The model fitted on all of `x`, its temperature curve fitted on `splits`' held-out
-    predictions (family and item splits, as the caller gives them)."""
-    logits, distance, truth = held_out_logits(make, x, labels, splits)
+    predictions (family and item splits, as the caller gives them; `workers` at a time)."""
+    logits, distance, truth = held_out_logits(make, x, labels, splits, workers)
     a, b = fit_temperature_curve(logits, distance, truth)
     model = make().fit(x, labels)
     location, whitening, d0 = distance_statistics(model, x)

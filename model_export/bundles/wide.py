@@ -166,15 +166,17 @@ def held_out_accuracy(
 
 
 def fit_recipe(x: np.ndarray, labels: np.ndarray, groups: dict[str, np.ndarray], c: Candidate,
-               calibration: str, items: np.ndarray | None = None) -> BaseEstimator:  # fmt: skip
+               calibration: str, items: np.ndarray | None = None, workers: int = 1
+               ) -> BaseEstimator:  # fmt: skip
     """The candidate fitted on all of `x`, its probabilities calibrated as named (`items`, one
-    name per row, for the novelty temperature's item hold-outs)."""
+    name per row, for the novelty temperature's item hold-outs, whose fits run `workers` at a
+    time)."""
     if calibration == "novelty":
         if c.model not in PROBABILISTIC or items is None:
             raise ValueError("the novelty temperature scales a logistic regression's or an "
                              "MLP's logits and needs the items to hold out")  # fmt: skip
         splits = family_splits(groups) + item_splits(items)
-        return fit_novelty(lambda: make_model(c.model, c.C), x, labels, splits)
+        return fit_novelty(lambda: make_model(c.model, c.C), x, labels, splits, workers)
     if calibration == "none":
         if c.model not in PROBABILISTIC:
             raise ValueError(
@@ -229,16 +231,18 @@ def held_out_calibration(
     c: Candidate,
     calibration: str,
     items: np.ndarray | None = None,
+    workers: int = 1,
 ) -> dict[str, dict[str, float]]:
     """Nested: each group held out, the calibrated recipe fitted on the rest (sigmoids on the
-    rest's own groups); accuracy and ECE on the held-out group."""
+    rest's own groups; the novelty temperature's hold-outs `workers` at a time); accuracy and
+    ECE on the held-out group."""
     x = features[:, columns(c.descriptors)]
     out = {}
     for name, g in groups.items():
         rest = {k: m[~g] for k, m in groups.items() if k != name}
         inner = {k: m for k, m in rest.items() if m.any() and not m.all()}
         model = fit_recipe(x[~g], labels[~g], inner, c, calibration,
-                           None if items is None else items[~g])  # fmt: skip
+                           None if items is None else items[~g], workers)  # fmt: skip
         proba = model.predict_proba(x[g])
         order = list(model.classes_)
         truth = np.array([order.index(y) for y in labels[g]])
@@ -494,6 +498,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="take --grid-from's choice though it was fitted on another wide set (a smaller one "
         "this set grew from); bundle.json records the configurations its grid saw",
     )
+    ap.add_argument(
+        "--calibration",
+        choices=CALIBRATIONS,
+        default=None,
+        help="take this calibration instead of choosing one by nested held-out ECE (the "
+        "nested loop, the run's longest part, is then skipped and bundle.json says so)",
+    )
     a = ap.parse_args(argv)
     started = time.perf_counter()
     encoder_path = a.encoder_bundle / "encoder.onnx"
@@ -520,12 +531,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  {chosen.name:36s} mean held-out {best_mean:.4f}", flush=True)
     options = calibration_options(chosen.model)
     items = tags["item"].astype(str)
-    calibrations = {k: held_out_calibration(features, labels, groups, chosen, k, items)
-                    for k in options}  # fmt: skip
-    mean_ece = {k: float(np.mean([v["ece"] for v in r.values()])) for k, r in calibrations.items()}
-    calibration = min(options, key=lambda k: mean_ece[k])
+    if a.calibration is not None:
+        if a.calibration not in options:
+            raise SystemExit(f"a {chosen.model} takes the calibrations {options}")
+        calibrations: dict[str, dict[str, dict[str, float]]] = {}
+        calibration = a.calibration
+        why = f"{calibration}: fixed by --calibration, not chosen here (no nested figures)"
+    else:
+        calibrations = {k: held_out_calibration(features, labels, groups, chosen, k, items,
+                                                a.workers) for k in options}  # fmt: skip
+        mean_ece = {k: float(np.mean([v["ece"] for v in r.values()]))
+                    for k, r in calibrations.items()}  # fmt: skip
+        calibration = min(options, key=lambda k: mean_ece[k])
+        why = (f"{calibration}: the lower mean held-out ECE of {options} (nested leave one "
+               "family out; sigmoids fitted per class on each held-out group in turn)")  # fmt: skip
     x = features[:, columns(chosen.descriptors)]
-    estimator = fit_recipe(x, labels, groups, chosen, calibration, items)
+    estimator = fit_recipe(x, labels, groups, chosen, calibration, items, a.workers)
     prep = replace(full_prep, descriptors=chosen.descriptors)
     paper = json.loads((a.encoder_bundle / "bundle.json").read_text())
     selection = "leave one family out: mean accuracy over the held-out groups"
@@ -576,8 +597,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             },  # fmt: skip
             "candidates": table,
             "held_out_calibrated": calibrations,
-            "calibration": f"{calibration}: the lower mean held-out ECE of {options} (nested "
-            "leave one family out; sigmoids fitted per class on each held-out group in turn)",
+            "calibration": why,
         },
     }
     kept_rule = previous_stopping_rule(a.out / "bundle.json")

@@ -6,7 +6,12 @@ import joblib
 import numpy as np
 import pytest
 
-from model_export.bundles.novelty import fit_novelty, fit_temperature_curve, item_splits
+from model_export.bundles.novelty import (
+    fit_novelty,
+    fit_temperature_curve,
+    held_out_logits,
+    item_splits,
+)
 from model_export.bundles.wide import Candidate, fit_recipe, make_model
 from service.pipeline.classifier import GarmentClassifier
 from service.pipeline.novelty import NoveltyTemperature, logits_of, softmax, temperature_of
@@ -116,3 +121,14 @@ def test_an_mlp_takes_the_novelty_temperature_with_its_answers_kept(tmp_path):
     joblib.dump(model, tmp_path / "classifier.joblib")
     loaded = GarmentClassifier.load(tmp_path / "classifier.joblib", CLASSES)
     np.testing.assert_allclose(loaded.probabilities(x[:7]), model.predict_proba(x[:7]))
+
+
+def test_the_held_out_fits_give_the_same_numbers_side_by_side_as_one_at_a_time():
+    x, y, items, groups = _training()
+    splits = item_splits(items)
+    make = lambda: make_model("logreg", 0.01)  # noqa: E731
+    alone = held_out_logits(make, x, y, splits, workers=1)
+    together = held_out_logits(make, x, y, splits, workers=2)
+    for a, b in zip(alone, together, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert len(alone[0]) == len(y)  # every row held out once by the item folds
