@@ -481,9 +481,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--model",
         choices=("grid", *WITHOUT_C),
         default="grid",
-        help="grid: the grid's best candidate; mlp: the MLP (`make_model`), or mlp5, its seed "
-        "ensemble, which model_export.evaluation.model_variants' rule chose, on the grid's "
-        "descriptors",
+        help="grid: the grid's best candidate; mlp: the MLP (`make_model`), which "
+        "model_export.evaluation.model_variants' rule chose; mlp5: its seed ensemble, which "
+        "model_export.evaluation.mlp_variants' rule chose; either on the grid's descriptors",
     )
     ap.add_argument(
         "--grid-from",
