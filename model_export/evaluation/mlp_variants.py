@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator
 
 from model_export.bundles.wide import (
     ENSEMBLE_SEEDS,
@@ -56,9 +56,9 @@ DESCRIPTORS = ("size", "fpfh")
 
 def variants() -> dict[str, BaseEstimator]:
     """Every model tried, untrained, by name; the shipped one first."""
-    stronger = clone(make_model("mlp", 0.0))
+    stronger = make_model("mlp", 0.0)  # a fresh pipeline each call: set in place
     stronger.steps[-1][1].set_params(alpha=0.1)
-    deeper = clone(make_model("mlp", 0.0))
+    deeper = make_model("mlp", 0.0)
     deeper.steps[-1][1].set_params(hidden_layer_sizes=(256, 128))
     return {
         SHIPPED: make_model("mlp", 0.0),
