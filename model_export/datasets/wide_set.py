@@ -155,10 +155,16 @@ def _write_shard(path: Path, rows: list[dict[str, Any]]) -> None:
     tmp.replace(path)
 
 
-def synthesise(out: Path, target: int, shard: int, minutes: float, workers: int) -> int:
-    """Make the missing shards of configurations [0, target) until `minutes` run out."""
+def synthesise(
+    out: Path, target: int, shard: int, minutes: float, workers: int, first: int = 0
+) -> int:
+    """Make the missing shards of configurations [first, target) until `minutes` run out
+    (`first` a multiple of `shard`: the shards before it are left as they are, made or not)."""
+    if first % shard:
+        raise ValueError(f"--first {first} is not a multiple of --shard {shard}")
     out.mkdir(parents=True, exist_ok=True)
-    todo = [k for k in range(-(-target // shard)) if not (out / f"shard-{k:05d}.npz").exists()]
+    todo = [k for k in range(first // shard, -(-target // shard))
+            if not (out / f"shard-{k:05d}.npz").exists()]  # fmt: skip
     deadline = time.monotonic() + 60.0 * minutes
     made = 0
     ctx = multiprocessing.get_context("spawn")
@@ -229,9 +235,12 @@ def main() -> None:
     ap.add_argument("--shard", type=int, default=100)
     ap.add_argument("--minutes", type=float, default=60.0, help="stop making shards after this")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--first", type=int, default=0,
+                    help="make only the shards from this configuration on (e.g. 18300, "
+                    "DRAW3_START: the third draw alone)")  # fmt: skip
     a = ap.parse_args()
     started = time.perf_counter()
-    made = synthesise(a.out, a.target, a.shard, a.minutes, a.workers)
+    made = synthesise(a.out, a.target, a.shard, a.minutes, a.workers, a.first)
     minutes = (time.perf_counter() - started) / 60.0
     have = len(list(a.out.glob("shard-*.npz"))) * a.shard
     print(f"made {made} configurations in {minutes:.1f} min ({made / max(minutes, 1e-9):.0f}/min); "

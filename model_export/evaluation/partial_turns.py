@@ -31,6 +31,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from model_export.bundles.wide import (
+    WITHOUT_C,
     columns,
     fit_model,
     make_model,
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
         "features": f"encoder (int8, {prep.test_time_samples} turned draws) + "
         f"{' + '.join(recipe['descriptors'])}, {x.shape[1]} columns, {len(labels)} captures",
-        "model": recipe["model"] if recipe["model"] == "mlp" else
+        "model": recipe["model"] if recipe["model"] in WITHOUT_C else
         f"{recipe['model']} C={recipe['C']:g}",
         "training": f"{int((~third).sum())} captures of the first two draws, "
         f"{int(third.sum())} of the third ({int((third & partial).sum())} partial turns)",

@@ -1,6 +1,7 @@
 """The wide training set: drawn from its index, stored compactly, resumable."""
 
 import numpy as np
+import pytest
 
 from model_export.datasets.wide_set import (
     DRAW2_START,
@@ -63,6 +64,14 @@ def test_a_tiny_run_stores_hanging_clouds_and_resumes(tmp_path):
     assert len(clouds) == 2 and all(c.shape == (2048, 3) for c in clouds)
     assert list(tags["index"]) == [0, 1] and set(tags["label"]) == {"pants"}
     assert all(np.ptp(c[:, 2]) > 0.2 and c[:, 2].max() < 0.1 for c in clouds)  # hanging below
+
+
+def test_first_makes_only_the_shards_from_it_on(tmp_path):
+    with pytest.raises(ValueError, match="multiple"):
+        synthesise(tmp_path, target=4, shard=2, minutes=10, workers=1, first=3)
+    assert synthesise(tmp_path, target=4, shard=2, minutes=10, workers=1, first=2) == 2
+    assert [p.name for p in shard_paths(tmp_path)] == ["shard-00001.npz"]
+    assert list(load_wide_set(tmp_path)[1]["index"]) == [2, 3]
 
 
 def test_the_third_draw_keeps_a_partial_turn_on_half_and_leaves_every_earlier_draw_whole():

@@ -41,5 +41,7 @@ def test_both_fits_are_scored_on_the_same_held_out_captures(tmp_path, monkeypatc
     for fit in (WITHOUT, WITH):  # the means skip a group without partial turns
         assert 0.0 <= report["means"][fit]["partial turns"] <= 1.0
     assert " of the first two draws, " in report["training"]
-    assert report["model"] == "mlp" and "int8" in report["features"]
+    shipped = json.loads((DEFAULT_BUNDLE / "bundle.json").read_text())
+    assert report["model"] == shipped["provenance"]["classifier"]["recipe"]["model"]  # no C
+    assert "int8" in report["features"]
     assert (tmp_path / "r.md").read_text().count("| with the third draw |") == 2
