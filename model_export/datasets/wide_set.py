@@ -217,10 +217,15 @@ def load_wide_set(
     return clouds, tags
 
 
+def family_of(tags: dict[str, np.ndarray]) -> np.ndarray:
+    """(n,) each capture's design family with its solver, e.g. "sewn/xpbd"."""
+    return np.char.add(np.char.add(tags["family"].astype(str), "/"), tags["solver"].astype(str))
+
+
 def family_groups(tags: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Held-out groups of the wide set, as boolean masks: each design family with its solver,
     and each rig."""
-    family = np.char.add(np.char.add(tags["family"].astype(str), "/"), tags["solver"].astype(str))
+    family = family_of(tags)
     groups = {f"family {f}": family == f for f in np.unique(family)}
     groups |= {f"rig {r}": tags["rig"] == r for r in np.unique(tags["rig"])}
     return groups

@@ -40,12 +40,10 @@ from model_export.bundles.wide import (
     write_study,
 )
 from model_export.evaluation.model_variants import (
-    MAX_GROUP_LOSS,
-    MIN_GAIN,
-    adopt,
-    held_out_table,
     rule_text,
     score_variants,
+    study_intro,
+    study_report,
     variant_rows,
 )
 
@@ -85,16 +83,9 @@ def markdown(report: dict[str, Any]) -> str:
     groups = list(report["variants"][0]["held_out"])
     spread = report["single_seeds"]
     lines = [
-        "# The shipped MLP against its seed ensemble and other MLPs",
-        "",
-        "**Synthetic data only** (the wide training set). Run: `python -m "
-        f"model_export.evaluation.mlp_variants` ({report['seconds']:.0f} s on 2 cores, and "
-        f"{report['feature_seconds']:.0f} s to load the features, computed where not cached). "
-        "Features: " + report["features"] + ". Each group held out in turn, "
-        "fitted on the rest; accuracy on the held-out group.",
-        "",
-        *held_out_table(report["variants"]),
-        "",
+        *study_intro(
+            report, "The shipped MLP against its seed ensemble and other MLPs", "mlp_variants"
+        ),  # fmt: skip
         f"One MLP per seed (the ensemble's members, seeds 0-{ENSEMBLE_SEEDS - 1}), held-out "
         "accuracy per group, min / mean / max over the seeds:",
         "",
@@ -133,21 +124,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         return {"min": round(float(v.min()), 4), "mean": round(float(v.mean()), 4),
                 "max": round(float(v.max()), 4)}  # fmt: skip
 
-    report = {
-        "selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
-        "features": f"encoder (int8, {prep.test_time_samples} turned draws) + size + FPFH, "
-        f"{x.shape[1]} columns, {len(labels)} captures",
-        "rule": {"min_gain": MIN_GAIN, "max_group_loss": MAX_GROUP_LOSS, "reference": SHIPPED},
-        "variants": rows,
-        "single_seeds": {
+    report = study_report(
+        rows,
+        x,
+        labels,
+        prep,
+        SHIPPED,
+        time.perf_counter() - featured,
+        featured - started,
+        single_seeds={
             "held_out": {g: spread(members[g]) for g in groups},
             "mean": spread(per_seed_mean),
             "per_seed": {g: [round(s, 4) for s in members[g]] for g in groups},
         },
-        "chosen": adopt(rows, SHIPPED),
-        "seconds": round(time.perf_counter() - featured, 1),
-        "feature_seconds": round(featured - started, 1),
-    }
+    )
     write_study(report, a.out, markdown(report))
     return report
 

@@ -141,17 +141,49 @@ def variant_rows(accuracy: dict[tuple[str, str], float]) -> list[dict[str, Any]]
     return rows
 
 
-def markdown(report: dict[str, Any]) -> str:
-    lines = [
-        "# Other classifiers on the default bundle's features",
+def study_report(rows: list[dict[str, Any]], x: np.ndarray, labels: np.ndarray, prep: Any,
+                 reference: str, seconds: float, feature_seconds: float | None = None,
+                 **extra: Any) -> dict[str, Any]:  # fmt: skip
+    """A variant study's report: its selection, features, rule (with `reference`, the shipped
+    model), scored `rows`, `extra` entries, the rule's choice and the seconds it took."""
+    report: dict[str, Any] = {
+        "selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
+        "features": f"encoder (int8, {prep.test_time_samples} turned draws) + size + FPFH, "
+        f"{x.shape[1]} columns, {len(labels)} captures",
+        "rule": {"min_gain": MIN_GAIN, "max_group_loss": MAX_GROUP_LOSS, "reference": reference},
+        "variants": rows,
+        **extra,
+        "chosen": adopt(rows, reference),
+        "seconds": round(seconds, 1),
+    }
+    if feature_seconds is not None:
+        report["feature_seconds"] = round(feature_seconds, 1)
+    return report
+
+
+def study_intro(report: dict[str, Any], title: str, module: str) -> list[str]:
+    """A variant study's markdown title, run line and held-out table."""
+    loading = ("features cached" if "feature_seconds" not in report else
+               f"and {report['feature_seconds']:.0f} s to load the features, computed where not "
+               "cached")  # fmt: skip
+    return [
+        f"# {title}",
         "",
         "**Synthetic data only** (the wide training set). Run: `python -m "
-        f"model_export.evaluation.model_variants` ({report['seconds']:.0f} s on 2 cores, "
-        "features cached). Features: " + report["features"] + ". Each group held out in turn, "
+        f"model_export.evaluation.{module}` ({report['seconds']:.0f} s on 2 cores, {loading}). "
+        "Features: " + report["features"] + ". Each group held out in turn, "
         "fitted on the rest; accuracy on the held-out group.",
         "",
         *held_out_table(report["variants"]),
         "",
+    ]
+
+
+def markdown(report: dict[str, Any]) -> str:
+    lines = [
+        *study_intro(
+            report, "Other classifiers on the default bundle's features", "model_variants"
+        ),
         rule_text(report, "model"),
         "",
     ]
@@ -166,15 +198,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     features, _, prep, labels, groups = study_features(a)
     x = features[:, columns(DESCRIPTORS)]
     rows = variant_rows(score_variants(_held_out, list(variants()), x, labels, groups, a.workers))
-    report = {
-        "selection": "leave one wide-set group out, mean accuracy (as bundles.wide)",
-        "features": f"encoder (int8, {prep.test_time_samples} turned draws) + size + FPFH, "
-        f"{x.shape[1]} columns, {len(labels)} captures",
-        "rule": {"min_gain": MIN_GAIN, "max_group_loss": MAX_GROUP_LOSS},
-        "variants": rows,
-        "chosen": adopt(rows),
-        "seconds": round(time.perf_counter() - started, 1),
-    }
+    report = study_report(rows, x, labels, prep, SHIPPED, time.perf_counter() - started)
     write_study(report, a.out, markdown(report))
     return report
 

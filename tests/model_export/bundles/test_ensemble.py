@@ -1,15 +1,21 @@
 """The seed ensemble: its members differ by seed alone, it answers with their mean logits, and the
-service loads it (alone or under the novelty temperature) like any classifier."""
+service loads it (alone or under the novelty temperature) like any classifier; its bagged and
+weighted fits, and the mean logits of models of different kinds."""
 
 from __future__ import annotations
 
 import joblib
 import numpy as np
 import pytest
+from sklearn.base import clone
+from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import StandardScaler
 
 from model_export.bundles.wide import Candidate, fit_model, fit_recipe, make_model
+from model_export.evaluation.ensemble_variants import family_weights
 from service.pipeline.classifier import GarmentClassifier
-from service.pipeline.ensemble import SeedEnsemble
+from service.pipeline.ensemble import MeanLogits, SeedEnsemble
 from service.pipeline.novelty import NoveltyTemperature, logits_of, softmax
 
 CLASSES = tuple(f"class{c}" for c in range(5))
@@ -67,3 +73,50 @@ def test_it_needs_an_estimator_and_a_seed():
         SeedEnsemble(None).fit(x, y)
     with pytest.raises(ValueError, match="at least one seed"):
         SeedEnsemble(make_model("mlp", 0.0).steps[-1][1], seeds=0).fit(x, y)
+
+
+def test_bagging_fits_each_member_on_its_own_draw_of_the_rows_and_weights_reach_every_member():
+    x, y = _data()
+    mlp = make_model("mlp", 0.0).steps[-1][1]
+    bagged = SeedEnsemble(mlp, seeds=2, bootstrap=True).fit(x, y)
+    for seed, member in enumerate(bagged.estimators_):
+        rows = np.random.default_rng(seed).integers(0, len(y), len(y))
+        alone = clone(mlp).set_params(random_state=seed).fit(x[rows], y[rows])
+        np.testing.assert_array_equal(logits_of(member, x), logits_of(alone, x))
+    # Without a bootstrap the members see every row: the plain seed ensemble's members.
+    plain = SeedEnsemble(mlp, seeds=2).fit(x, y)
+    np.testing.assert_array_equal(
+        logits_of(plain.estimators_[1], x),
+        logits_of(clone(mlp).set_params(random_state=1).fit(x, y), x),
+    )
+    # Sample weights reach each member: zero weight on a class's rows changes its fit.
+    weights = np.where(y == CLASSES[0], 1e-6, 1.0)
+    weighted = SeedEnsemble(mlp, seeds=2).fit(x, y, sample_weight=weights)
+    assert not np.allclose(logits_of(weighted.estimators_[0], x),
+                           logits_of(plain.estimators_[0], x))  # fmt: skip
+
+
+def test_mean_logits_weighs_each_model_the_same_and_the_service_loads_it(tmp_path):
+    x, y = _data()
+    trees = HistGradientBoostingClassifier(max_iter=20, random_state=0)
+    model = make_pipeline(StandardScaler(),
+                          MeanLogits((SeedEnsemble(make_model("mlp", 0.0).steps[-1][1], 2),
+                                      trees))).fit(x, y)  # fmt: skip
+    mean = model.steps[-1][1]
+    z = model[:-1].transform(x)
+    parts = [logits_of(e, z) for e in mean.estimators_]
+    assert isinstance(mean.estimators_[0], SeedEnsemble) and len(parts) == 2
+    np.testing.assert_allclose(model.decision_function(x), (parts[0] + parts[1]) / 2)
+    joblib.dump(model, tmp_path / "classifier.joblib")
+    loaded = GarmentClassifier.load(tmp_path / "classifier.joblib", CLASSES)
+    expected = softmax(model.decision_function(x[:10]))
+    np.testing.assert_allclose(loaded.probabilities(x[:10]), expected)
+    with pytest.raises(ValueError, match="at least one estimator"):
+        MeanLogits(()).fit(x, y)
+
+
+def test_family_weights_make_every_family_weigh_the_same():
+    families = np.array(["a"] * 30 + ["b"] * 10 + ["c"] * 20)
+    w = family_weights(families)
+    assert w.mean() == pytest.approx(1.0)
+    assert [w[families == f].sum() for f in "abc"] == pytest.approx([20.0, 20.0, 20.0])
