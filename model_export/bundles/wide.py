@@ -34,6 +34,7 @@ from joblib import Parallel, delayed
 from scipy.optimize import minimize_scalar
 from sklearn.base import BaseEstimator, clone
 from sklearn.calibration import CalibratedClassifierCV
+from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.linear_model import LogisticRegression
 from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import Pipeline, make_pipeline
@@ -51,13 +52,14 @@ from model_export.training.quantize import quantized
 from service.bundle import load_bundle, sha256_file
 from service.pipeline.descriptors import DESCRIPTORS, SIZE_BANDS
 from service.pipeline.encoder import FEATURE_DIM
-from service.pipeline.ensemble import SeedEnsemble
+from service.pipeline.ensemble import MeanLogits, SeedEnsemble
 
 DESCRIPTOR_SETS: tuple[tuple[str, ...], ...] = ((), ("size",), ("fpfh",), ("size", "fpfh"))
 MODELS = ("svm", "logreg")
-PROBABILISTIC = ("logreg", "mlp", "mlp5")  # models with probabilities (and logits) of their own
-# Models whose regularisation is `make_model`'s own (no C): the MLP and its seed ensemble.
-WITHOUT_C = ("mlp", "mlp5")
+# Models whose regularisation is `make_model`'s own (no C): the MLP, its seed ensemble, and the
+# wider ensembles of model_export.evaluation.ensemble_variants.
+WITHOUT_C = ("mlp", "mlp5", "mlp10", "mlp5-bagged", "mlp5+trees", "mlp5+logreg")
+PROBABILISTIC = ("logreg", *WITHOUT_C)  # models with probabilities (and logits) of their own
 ENSEMBLE_SEEDS = 5
 C_GRID = (0.001, 0.003, 0.01, 0.03, 0.1)
 # "none": a logistic regression's own probabilities; "sigmoid": per class, fitted on each
@@ -101,17 +103,29 @@ class Candidate:
 def make_model(model: str, C: float) -> BaseEstimator:
     """An untrained classifier on standardised features: a linear SVM or logistic regression
     of that C, "mlp", the multi-layer perceptron of `model_export.evaluation.model_variants`
-    (one hidden layer of 256, L2 1e-2, early stopping on a tenth of the fit; C unused), or
-    "mlp5", `ENSEMBLE_SEEDS` of those MLPs from seeds 0, 1, ... (`pipeline.ensemble`)."""
+    (one hidden layer of 256, L2 1e-2, early stopping on a tenth of the fit; C unused), "mlp5",
+    `ENSEMBLE_SEEDS` of those MLPs from seeds 0, 1, ... (`pipeline.ensemble`), or one of the
+    wider ensembles of `model_export.evaluation.ensemble_variants`: "mlp10" (twice the seeds),
+    "mlp5-bagged" (each seed on a bootstrap of the rows), "mlp5+trees" and "mlp5+logreg" (the
+    mean logits of the seed ensemble and gradient-boosted trees, or the logistic regression of
+    C = 0.03)."""
     if model == "svm":
         return linear_svm(C)
-    if model in WITHOUT_C:
-        mlp = MLPClassifier(hidden_layer_sizes=(256,), alpha=1e-2, early_stopping=True,
-                            max_iter=300, random_state=0)  # fmt: skip
-        if model == "mlp5":
-            return make_pipeline(StandardScaler(), SeedEnsemble(mlp, ENSEMBLE_SEEDS))
-        return make_pipeline(StandardScaler(), mlp)
-    return make_pipeline(StandardScaler(), LogisticRegression(C=C, max_iter=5000))
+    if model not in WITHOUT_C:
+        return make_pipeline(StandardScaler(), LogisticRegression(C=C, max_iter=5000))
+    mlp = MLPClassifier(hidden_layer_sizes=(256,), alpha=1e-2, early_stopping=True,
+                        max_iter=300, random_state=0)  # fmt: skip
+    seeds = SeedEnsemble(mlp, ENSEMBLE_SEEDS)
+    final: BaseEstimator = {
+        "mlp": mlp,
+        "mlp5": seeds,
+        "mlp10": SeedEnsemble(mlp, 2 * ENSEMBLE_SEEDS),
+        "mlp5-bagged": SeedEnsemble(mlp, ENSEMBLE_SEEDS, bootstrap=True),
+        "mlp5+trees": MeanLogits((seeds, HistGradientBoostingClassifier(
+            max_iter=200, learning_rate=0.1, early_stopping=False, random_state=0))),
+        "mlp5+logreg": MeanLogits((seeds, LogisticRegression(C=0.03, max_iter=5000))),
+    }[model]  # fmt: skip
+    return make_pipeline(StandardScaler(), final)
 
 
 def fit_model(model: BaseEstimator, x: np.ndarray, labels: np.ndarray) -> BaseEstimator:
@@ -122,6 +136,8 @@ def fit_model(model: BaseEstimator, x: np.ndarray, labels: np.ndarray) -> BaseEs
 
     def last(m: BaseEstimator) -> BaseEstimator:
         final = m.steps[-1][1] if isinstance(m, Pipeline) else m
+        if isinstance(final, MeanLogits):  # its first model's (the MLPs come first)
+            final = final.estimators[0]
         return final.estimator if isinstance(final, SeedEnsemble) else final  # its members'
 
     mlp = last(model)
@@ -483,7 +499,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         default="grid",
         help="grid: the grid's best candidate; mlp: the MLP (`make_model`), which "
         "model_export.evaluation.model_variants' rule chose; mlp5: its seed ensemble, which "
-        "model_export.evaluation.mlp_variants' rule chose; either on the grid's descriptors",
+        "model_export.evaluation.mlp_variants' rule chose; the others: the ensembles that "
+        "model_export.evaluation.ensemble_variants scores; each on the grid's descriptors",
     )
     ap.add_argument(
         "--grid-from",

@@ -34,10 +34,7 @@ from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator
-from sklearn.ensemble import HistGradientBoostingClassifier
-from sklearn.linear_model import LogisticRegression
-from sklearn.pipeline import Pipeline, make_pipeline
-from sklearn.preprocessing import StandardScaler
+from sklearn.pipeline import Pipeline
 
 from model_export.bundles.wide import (
     ENSEMBLE_SEEDS,
@@ -56,39 +53,25 @@ from model_export.evaluation.model_variants import (
     study_report,
     variant_rows,
 )
-from service.pipeline.ensemble import MeanLogits, SeedEnsemble
 
 SHIPPED = f"MLP seed ensemble, {ENSEMBLE_SEEDS} seeds (shipped)"
 BALANCED = f"{ENSEMBLE_SEEDS} seeds, family-balanced sample weights"
 DESCRIPTORS = ("size", "fpfh")
 
 
-def _mlp() -> Any:
-    """The shipped ensemble's member, untrained (`make_model("mlp")`'s MLP)."""
-    return make_model("mlp", 0.0).steps[-1][1]
-
-
-def _trees() -> HistGradientBoostingClassifier:
-    return HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1, early_stopping=False,
-                                          random_state=0)  # fmt: skip
-
-
 def variants() -> dict[str, BaseEstimator]:
-    """Every ensemble tried, untrained, by name; the shipped one first."""
-    seeds = SeedEnsemble(_mlp(), ENSEMBLE_SEEDS)
-    logreg = LogisticRegression(C=0.03, max_iter=5000)
+    """Every ensemble tried, untrained, by name (`bundles.wide.make_model`'s, which
+    `bundles.wide --model` fits); the shipped one first."""
     return {
         SHIPPED: make_model("mlp5", 0.0),
-        f"{2 * ENSEMBLE_SEEDS} seeds": make_pipeline(StandardScaler(),
-                                                     SeedEnsemble(_mlp(), 2 * ENSEMBLE_SEEDS)),
-        f"{ENSEMBLE_SEEDS} seeds, each on a bootstrap of the rows (bagging)": make_pipeline(
-            StandardScaler(), SeedEnsemble(_mlp(), ENSEMBLE_SEEDS, bootstrap=True)
-        ),
+        f"{2 * ENSEMBLE_SEEDS} seeds (mlp10)": make_model("mlp10", 0.0),
+        f"{ENSEMBLE_SEEDS} seeds, each on a bootstrap of the rows (mlp5-bagged)":
+            make_model("mlp5-bagged", 0.0),
         BALANCED: make_model("mlp5", 0.0),
-        f"{ENSEMBLE_SEEDS} seeds + gradient-boosted trees (200 rounds), mean logits":
-            make_pipeline(StandardScaler(), MeanLogits((seeds, _trees()))),
-        f"{ENSEMBLE_SEEDS} seeds + logistic regression C=0.03, mean logits":
-            make_pipeline(StandardScaler(), MeanLogits((seeds, logreg))),
+        f"{ENSEMBLE_SEEDS} seeds + gradient-boosted trees (200 rounds), mean logits (mlp5+trees)":
+            make_model("mlp5+trees", 0.0),
+        f"{ENSEMBLE_SEEDS} seeds + logistic regression C=0.03, mean logits (mlp5+logreg)":
+            make_model("mlp5+logreg", 0.0),
     }  # fmt: skip
 
 
