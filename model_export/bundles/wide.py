@@ -568,9 +568,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     paper = json.loads((a.encoder_bundle / "bundle.json").read_text())
     selection = "leave one family out: mean accuracy over the held-out groups"
     if chosen.model in WITHOUT_C:
+        study = {"mlp": "model_variants", "mlp5": "mlp_variants"}.get(
+            chosen.model, "ensemble_variants"
+        )
         selection += (
             f" (the descriptors by the linear grid; the {chosen.model} by the rule of "
-            "model_export.evaluation.model_variants, reports/model_variants.md)"
+            f"model_export.evaluation.{study}, reports/{study}.md)"
         )
     if grid_configurations != len(labels):
         selection += f"; the grid as recorded on {grid_configurations} of these configurations"
