@@ -101,7 +101,7 @@ def markdown(report: dict[str, Any]) -> str:
     lines = [
         *study_intro(
             report, "The shipped seed ensemble against wider ensembles", "ensemble_variants"
-        ),  # fmt: skip
+        ),
         rule_text(report, "ensemble"),
         "",
     ]

@@ -85,7 +85,7 @@ def markdown(report: dict[str, Any]) -> str:
     lines = [
         *study_intro(
             report, "The shipped MLP against its seed ensemble and other MLPs", "mlp_variants"
-        ),  # fmt: skip
+        ),
         f"One MLP per seed (the ensemble's members, seeds 0-{ENSEMBLE_SEEDS - 1}), held-out "
         "accuracy per group, min / mean / max over the seeds:",
         "",
