@@ -170,12 +170,21 @@ _SOURCES_OF_A_CAPTURE = ("model_export/garments/*.py", "model_export/sensor/*.py
                          "model_export/evaluation/clouds.py", "service/pipeline/*.py")  # fmt: skip
 
 
+# Pipeline modules that only turn a feature into probabilities: no capture, cloud or feature
+# depends on them, so a cache of those outlives a change to them.
+_CLASSIFIER_ONLY = ("service/pipeline/classifier.py", "service/pipeline/ensemble.py",
+                    "service/pipeline/novelty.py")  # fmt: skip
+
+
 def code_digest(seed: bytes, patterns: tuple[str, ...]) -> str:
-    """12 hex digits that change with `seed` or any file the glob patterns name."""
+    """12 hex digits that change with `seed` or any file the glob patterns name (but those of
+    `_CLASSIFIER_ONLY`)."""
     digest = hashlib.sha256(seed)
+    skipped = {_PACKAGES / p for p in _CLASSIFIER_ONLY}
     for pattern in patterns:
         for path in sorted(_PACKAGES.glob(pattern)):
-            digest.update(path.read_bytes())
+            if path not in skipped:
+                digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
 
