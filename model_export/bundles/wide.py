@@ -100,6 +100,12 @@ class Candidate:
         return f"{features} {self.model} C={self.C:g}"
 
 
+def boosted_trees(seed: int = 0) -> HistGradientBoostingClassifier:
+    """The gradient-boosted trees of `model_export.evaluation.model_variants` (200 rounds)."""
+    return HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1, early_stopping=False,
+                                          random_state=seed)  # fmt: skip
+
+
 def make_model(model: str, C: float) -> BaseEstimator:
     """An untrained classifier on standardised features: a linear SVM or logistic regression
     of that C, "mlp", the multi-layer perceptron of `model_export.evaluation.model_variants`
@@ -121,8 +127,7 @@ def make_model(model: str, C: float) -> BaseEstimator:
         "mlp5": seeds,
         "mlp10": SeedEnsemble(mlp, 2 * ENSEMBLE_SEEDS),
         "mlp5-bagged": SeedEnsemble(mlp, ENSEMBLE_SEEDS, bootstrap=True),
-        "mlp5+trees": MeanLogits((seeds, HistGradientBoostingClassifier(
-            max_iter=200, learning_rate=0.1, early_stopping=False, random_state=0))),
+        "mlp5+trees": MeanLogits((seeds, boosted_trees())),
         "mlp5+logreg": MeanLogits((seeds, LogisticRegression(C=0.03, max_iter=5000))),
     }[model]  # fmt: skip
     return make_pipeline(StandardScaler(), final)

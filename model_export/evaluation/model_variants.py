@@ -32,7 +32,6 @@ from typing import Any
 import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator
-from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.kernel_approximation import Nystroem
 from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
@@ -40,6 +39,7 @@ from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
 from model_export.bundles.wide import (
+    boosted_trees,
     columns,
     make_model,
     study_features,
@@ -65,9 +65,7 @@ def variants(seed: int = 0) -> dict[str, BaseEstimator]:
         "logistic regression C=0.03, class-balanced": make_pipeline(
             StandardScaler(), logreg(class_weight="balanced")
         ),
-        "gradient-boosted trees (200 rounds)": HistGradientBoostingClassifier(
-            max_iter=200, learning_rate=0.1, early_stopping=False, random_state=seed
-        ),
+        "gradient-boosted trees (200 rounds)": boosted_trees(seed),
         "MLP (256 hidden, early stopping)": make_model("mlp", 0.0),
         "RBF kernel (Nystroem 1000) + logistic regression C=0.03": make_pipeline(
             StandardScaler(),

@@ -67,7 +67,7 @@ class SeedEnsemble(_MeanOfLogits):
         self.estimators_ = []
         for s in range(self.seeds):
             rows = (np.random.default_rng(s).integers(0, len(y), len(y))
-                    if getattr(self, "bootstrap", False) else slice(None))  # fmt: skip
+                    if self.bootstrap else slice(None))  # fmt: skip
             weights = {} if sample_weight is None else {"sample_weight": sample_weight[rows]}
             member = clone(self.estimator).set_params(random_state=s)
             self.estimators_.append(member.fit(x[rows], y[rows], **weights))
