@@ -19,6 +19,11 @@ class OnnxEncoder:
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
+        # ONNX Runtime's threads spin for a while after each run by default, waiting for the
+        # next; on 2 cores that took a core from whatever the request does next (the
+        # descriptors, the segmentation of a request beside it). They sleep instead; the
+        # results are the same bits (tested at 1 and 2 threads).
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(
                 str(path), sess_options=options, providers=["CPUExecutionProvider"]

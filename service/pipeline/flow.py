@@ -47,9 +47,9 @@ _POOL_LOCK = threading.Lock()
 
 
 def _segment_pool() -> ThreadPoolExecutor:
-    """The threads that segment a request's frames side by side, and describe its fused cloud
-    beside the encoder. Callers wait on what they submit, so nothing running on these threads
-    may submit to them."""
+    """The threads that segment a request's frames side by side and make the encoder's draws
+    side by side. Callers wait on what they submit, so nothing running on these threads may
+    submit to them."""
     with _POOL_LOCK:
         if not _POOL:
             _POOL.append(ThreadPoolExecutor(SEGMENT_THREADS, thread_name_prefix="segment"))
@@ -236,12 +236,14 @@ def segment_and_cut(
             return plane_rows(found, origin, margin)
 
         t_rest = time.perf_counter()
-        pooled = set(picks)
-        rest = [i for i in range(n) if i not in pooled]
-        tested = dict(zip(rest, _segment_frames(capture, region, rest, cut if found else None),
+        # The pooled frames are segmented again with the cut (the compiled pass, the same
+        # bits as cutting their crops, and faster than `cut_support` of each); the others once.
+        again = list(range(n)) if found else [i for i in range(n) if i not in set(picks)]
+        tested = dict(zip(again, _segment_frames(capture, region, again, cut if found else None),
                           strict=True))  # fmt: skip
         for i, (crop, _) in zip(picks, first, strict=True):
-            tested[i] = (cut_support(crop, found, margin), True)
+            if i not in tested:
+                tested[i] = (crop, True)
         if all(in_region for _, in_region in tested.values()) or not support.enabled:
             crops = [tested[i][0] for i in range(n)]
         seconds_segment += time.perf_counter() - t_rest
@@ -328,8 +330,14 @@ def encoder_input(
     2 pi i / n about the vertical (the unit ball's z); (n, N, 3) float32 points and their
     (n, N, k) neighbour indices."""
     n = preprocessing.test_time_samples
-    draws = [network_input(points, preprocessing, preprocessing.sampling_seed + i)
-             for i in range(n)]  # fmt: skip
+    seeds = [preprocessing.sampling_seed + i for i in range(n)]
+
+    def draw(seed: int) -> tuple[np.ndarray, np.ndarray]:
+        return network_input(points, preprocessing, seed)
+
+    # The draws are independent and the neighbour search releases the GIL: both cores draw,
+    # each draw the same bits as alone.
+    draws = list(_segment_pool().map(draw, seeds)) if n > 1 else [draw(s) for s in seeds]
     sampled = np.stack([d[0] for d in draws])
     if preprocessing.test_time_turns:
         angle = 2 * np.pi * np.arange(n) / n
@@ -368,25 +376,17 @@ def cloud_feature(
     """The classifier's input for a fused cloud: (M, 3) float32 metres -> (512 + D,) float32,
     the encoder's feature followed by the bundle's descriptors (D = 0 when it names none)."""
     timings = timings or Timings()
-    if not preprocessing.descriptors:
-        return encoder_feature(points, encoder, preprocessing, timings)
-    # The descriptors (open3d) and the encoder (ONNX Runtime) both release the GIL, and neither
-    # reads what the other computes: the descriptors run on a pool thread beside the encoder.
-    # Its stage is timed apart and added after the encoder's, so the stages keep their order.
-    side = Timings()
-    described = _segment_pool().submit(_described, points, preprocessing, side)
     feature = encoder_feature(points, encoder, preprocessing, timings)
-    extra = described.result()
-    timings.ms.update(side.ms)
-    return np.concatenate([feature, extra])
-
-
-def _described(points: np.ndarray, preprocessing: Preprocessing, timings: Timings) -> np.ndarray:
-    """The bundle's descriptors of a fused cloud, timed as the stage `describe`."""
+    if not preprocessing.descriptors:
+        return feature
+    # In turn, not side by side: the encoder (ONNX Runtime) and the descriptors (open3d) each
+    # take both cores, and open3d holds the GIL from start to end; beside each other both ran
+    # slower (the draws, the encoder and the descriptors of a scene: 55-57 ms in turn, 60-65
+    # ms side by side, measured).
     t = time.perf_counter()
     extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)
     timings.stage("describe", t)
-    return extra
+    return np.concatenate([feature, extra])
 
 
 @dataclass(frozen=True)

@@ -85,9 +85,12 @@ def fuse_crops(
     for crop, T in zip(crops, T_G_camera, strict=True):
         if crop is None:
             continue
-        depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(crop.depth_m, np.float32)))
-        K = o3c.Tensor(crop.intrinsics.matrix(), o3c.float64)
-        extrinsic = o3c.Tensor(np.linalg.inv(T), o3c.float64)
+        # Tensors over the arrays' own memory (the crop outlives the call), not copies of them.
+        depth = o3d.t.geometry.Image(
+            o3c.Tensor.from_numpy(np.ascontiguousarray(crop.depth_m, np.float32))
+        )
+        K = o3c.Tensor.from_numpy(np.ascontiguousarray(crop.intrinsics.matrix(), np.float64))
+        extrinsic = o3c.Tensor.from_numpy(np.ascontiguousarray(np.linalg.inv(T), np.float64))
         frame = {
             "depth": depth,
             "intrinsic": K,

@@ -122,7 +122,7 @@ def _region_pixels(
     planes: np.ndarray,
     masked: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """One pass over the crop `depth[v0:v1, u0:u1]` (box: int64 u0, v0, u1, v1): its pixels
+    """Row by row over the crop `depth[v0:v1, u0:u1]` (box: int64 u0, v0, u1, v1): its pixels
     inside the region and off every plane, in row-major order. All arithmetic is float32, one
     pixel at a time in the order numpy's whole-array expressions take
     (`z * (R[i, 0] * ray_x + (R[i, 1] * ray_y + R[i, 2])) + t[i]`, and `support.off_support`'s
@@ -143,25 +143,39 @@ def _region_pixels(
     rows = np.empty(h * w, np.int64)
     cols = np.empty(h * w, np.int64)
     points = np.empty((h * w, 3), np.float32)
+    inside = np.empty(w, np.uint8)
+    r00, r10, r20 = R[0, 0], R[1, 0], R[2, 0]
+    t0, t1, t2 = t[0], t[1], t[2]
     n = 0
     n_region = 0
     for v in range(h):
         row_x = R[0, 1] * ray_y[v] + R[0, 2]
         row_y = R[1, 1] * ray_y[v] + R[1, 2]
         row_z = R[2, 1] * ray_y[v] + R[2, 2]
+        line = depth[v0 + v, u0:u1]
+        # First the region test of the whole row, without a branch (the compiler vectorises
+        # it: most of a row is floor, wall or nothing); then the few pixels inside, in order.
+        in_row = 0
         for u in range(w):
-            z = depth[v0 + v, u0 + u]
-            if not (z >= z_near and z <= z_far):
-                continue
-            dx = z * (R[0, 0] * ray_x[u] + row_x) + t[0]
-            dy = z * (R[1, 0] * ray_x[u] + row_y) + t[1]
-            dz = z * (R[2, 0] * ray_x[u] + row_z) + t[2]
+            z = line[u]
+            dx = z * (r00 * ray_x[u] + row_x) + t0
+            dy = z * (r10 * ray_x[u] + row_y) + t1
+            dz = z * (r20 * ray_x[u] + row_z) + t2
             radial2 = dx * dx + dy * dy
-            if not (
-                radial2 <= radius2 and dz <= top and dz >= bottom and radial2 + dz * dz > ball2
-            ):
+            ok = ((z >= z_near) & (z <= z_far) & (radial2 <= radius2) & (dz <= top)
+                  & (dz >= bottom) & (radial2 + dz * dz > ball2))  # fmt: skip
+            inside[u] = ok
+            in_row += ok
+        if in_row == 0:
+            continue
+        n_region += in_row
+        for u in range(w):
+            if not inside[u]:
                 continue
-            n_region += 1
+            z = line[u]
+            dx = z * (r00 * ray_x[u] + row_x) + t0
+            dy = z * (r10 * ray_x[u] + row_y) + t1
+            dz = z * (r20 * ray_x[u] + row_z) + t2
             off = True
             for j in range(n_planes):
                 height = (planes[j, 0] * dx + planes[j, 1] * dy) + (

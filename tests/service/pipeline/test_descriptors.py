@@ -79,7 +79,7 @@ def test_a_bundle_naming_descriptors_appends_them_after_the_encoder_feature(tiny
     full = cloud_feature(cloud, bundle.encoder, prep, timings)
     assert plain.shape == (512,) and full.shape == (512 + 7 + SIZE_BANDS + 66,)
     assert np.array_equal(full[:512], plain)
-    # Described on a pool thread beside the encoder: the very bits of describing in turn.
+    # The very bits of describing the cloud alone.
     assert np.array_equal(full[512:], describe(cloud, ("size", "fpfh")))
     assert {"encode", "describe"} <= set(timings.ms)
     # The manifest stores the names as a JSON list; they come back as the same settings.

@@ -75,12 +75,14 @@ def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
 
     monkeypatch.setattr(segment, "_region_pixels", both)
     crops, planes = segment_and_cut(capture, prep.region, prep.support)
-    assert all(c is not None for c in crops) and len(calls) == capture.n_frames
+    assert all(c is not None for c in crops)
     if source == "scene":
+        # The pooled frames twice: for the search, then with the planes' cut like every frame.
         assert {p.kind for p in planes} >= {"floor", "vertical"}
-        assert (
-            sum(n_planes > 0 for n_planes, _, _ in calls) == capture.n_frames - prep.support.frames
-        )
+        assert len(calls) == capture.n_frames + prep.support.frames
+        assert sum(n_planes > 0 for n_planes, _, _ in calls) == capture.n_frames
+    else:
+        assert len(calls) == capture.n_frames
     for _, compiled, reference in calls:
         assert compiled[0].size > 1000 and compiled[3] >= compiled[0].size
         for a, b in zip(compiled, reference, strict=True):
