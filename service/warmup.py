@@ -1,13 +1,14 @@
 """Warm every stage once at start-up, so that the first robot's request is not the slow one.
 
 A synthetic capture (an analytic sphere hanging below the gripper, four views of 160x120) is
-sent through decode, segmentation, support planes, fusion, sampling, neighbours, the encoder
-and the classifier before the service reports ready.
+sent through decode, segmentation (of millimetres and of metres), support planes, fusion,
+sampling, neighbours, the encoder and the classifier before the service reports ready.
 """
 
 from __future__ import annotations
 
 import io
+from dataclasses import replace
 
 import numpy as np
 
@@ -50,8 +51,10 @@ def warm_up(bundle: Bundle) -> Timings:
     capture = sphere_capture()
     np.savez_compressed(buf, depth=(capture.depth_m * 1000).astype(np.uint16))
     with np.load(io.BytesIO(buf.getvalue())) as npz:
-        npz["depth"].sum()
+        millimetres = replace(capture, depth=npz["depth"])
     timings = Timings()
+    # Segmentation is compiled once per depth type: millimetres (as robots send them) and metres.
+    fuse_capture(millimetres, bundle.preprocessing)
     points = fuse_capture(capture, bundle.preprocessing, timings=timings)
     classify_cloud(points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings)
     return timings

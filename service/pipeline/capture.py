@@ -73,12 +73,15 @@ class Capture:
         return depth_mm_to_m(frame) if frame.dtype == np.uint16 else frame
 
 
+MM_TO_M = np.float32(0.001)
+
+
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
     """Convert uint16 millimetres (REP 118 16UC1) to float32 metres, 0 staying invalid.
 
     One pass: each value is cast to float32 (exactly) and multiplied in float32, the same bits
-    as `depth_mm.astype(np.float32) * np.float32(0.001)` (tested on all 65,536 values)."""
-    return np.multiply(depth_mm, np.float32(0.001), dtype=np.float32)
+    as `depth_mm.astype(np.float32) * MM_TO_M` (tested on all 65,536 values)."""
+    return np.multiply(depth_mm, MM_TO_M, dtype=np.float32)
 
 
 # The largest millimetre value whose metres are within MAX_DEPTH_M (the conversion is

@@ -168,7 +168,7 @@ def _segment_frames(
     """`segment.segment_frame_tested` of the frames `which`, in that order."""
 
     def one(i: int) -> tuple[Crop | None, bool]:
-        return segment_frame_tested(capture.frame_m(i), capture.intrinsics,
+        return segment_frame_tested(capture.depth[i], capture.intrinsics,
                                     capture.T_world_camera[i], capture.T_world_gripper[i],
                                     region, cut)  # fmt: skip
 

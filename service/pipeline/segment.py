@@ -9,7 +9,7 @@ import numba
 import numpy as np
 
 from service.errors import InvalidCapture
-from service.pipeline.capture import Intrinsics
+from service.pipeline.capture import MM_TO_M, Intrinsics
 
 MAX_RADIUS_M = 1.0
 MAX_BOTTOM_M = 2.5
@@ -113,6 +113,7 @@ def _pixel_box(
 @numba.njit(nogil=True, cache=False)
 def _region_pixels(
     depth: np.ndarray,
+    scale: np.float32,
     box: np.ndarray,
     ray_x: np.ndarray,
     ray_y: np.ndarray,
@@ -129,6 +130,9 @@ def _region_pixels(
     heights), with no fused multiply-add, so the numpy forms give the same bits (tested).
     Compiled, it releases the GIL.
 
+    depth : (H, W) float32 metres (scale 1), or uint16 millimetres (scale float32 0.001): a
+        pixel's metres are float32(depth) * scale, the bits of `capture.depth_mm_to_m`, so the
+        frame is converted where the box lies only.
     bounds : float32 (z_near, z_far, radius^2, top, -bottom, gripper ball radius^2).
     planes : (P, 6) float32, `PlaneCut`'s rows.
 
@@ -157,7 +161,7 @@ def _region_pixels(
         # it: most of a row is floor, wall or nothing); then the few pixels inside, in order.
         in_row = 0
         for u in range(w):
-            z = line[u]
+            z = np.float32(line[u]) * scale
             dx = z * (r00 * ray_x[u] + row_x) + t0
             dy = z * (r10 * ray_x[u] + row_y) + t1
             dz = z * (r20 * ray_x[u] + row_z) + t2
@@ -172,7 +176,7 @@ def _region_pixels(
         for u in range(w):
             if not inside[u]:
                 continue
-            z = line[u]
+            z = np.float32(line[u]) * scale
             dx = z * (r00 * ray_x[u] + row_x) + t0
             dy = z * (r10 * ray_x[u] + row_y) + t1
             dz = z * (r20 * ray_x[u] + row_z) + t2
@@ -233,7 +237,10 @@ def segment_frame_tested(
     """`segment_frame` with the support planes' cut of the region's points in the same pass,
     before the crop is built: the crop holds the pixels that pass both, the same bits as
     `support.cut_support` of `segment_frame`'s crop afterwards. Also says whether any valid
-    pixel fell in the region before the cut (whether `segment_frame` would have kept a crop)."""
+    pixel fell in the region before the cut (whether `segment_frame` would have kept a crop).
+
+    depth_m may also be the frame's uint16 millimetres as sent (`Capture.depth`): converted
+    pixel by pixel inside the region's box only, the same bits as `Capture.frame_m`'s."""
     p_gripper = T_world_gripper[:3, 3]
     box = _pixel_box(_region_corners_world(p_gripper, region), T_world_camera, intrinsics)
     if box is None:
@@ -252,9 +259,13 @@ def segment_frame_tested(
                        region.gripper_ball_radius_m**2], dtype=f32)  # fmt: skip
     planes = NO_PLANES if cut is None else cut(p_gripper.astype(np.float64))
     masked = np.zeros((v1 - v0, u1 - u0), dtype=f32)
+    if depth_m.dtype == np.uint16:  # millimetres, converted in the box only
+        frame, scale = np.ascontiguousarray(depth_m), MM_TO_M
+    else:
+        frame, scale = np.ascontiguousarray(depth_m, dtype=f32), f32(1.0)
     rows, cols, points, n_region = _region_pixels(
-        np.ascontiguousarray(depth_m, dtype=f32), np.array([u0, v0, u1, v1], dtype=np.int64),
-        ray_x, ray_y, R, t, bounds, planes, masked,
+        frame, scale, np.array([u0, v0, u1, v1], dtype=np.int64), ray_x, ray_y, R, t, bounds,
+        planes, masked,
     )  # fmt: skip
     if rows.size == 0:
         return None, n_region > 0

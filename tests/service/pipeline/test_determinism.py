@@ -9,6 +9,7 @@ import pytest
 
 from model_export.sensor.upload import read_wire
 from service.bundle import load_bundle
+from service.pipeline.capture import depth_mm_to_m
 from service.pipeline.flow import classify_cloud, cloud_feature, fuse_capture
 from service.settings import DEFAULT_BUNDLE
 from tests.conftest import SAMPLE_CAPTURE
@@ -26,12 +27,13 @@ def test_fusion_features_and_probabilities_are_bit_identical_across_runs_and_thr
     assert answers[0] == answers[1]
 
 
-def _numpy_region_pixels(depth, box, ray_x, ray_y, R, t, bounds, planes, masked):
+def _numpy_region_pixels(depth, scale, box, ray_x, ray_y, R, t, bounds, planes, masked):
     """The region test and the planes' cut as numpy's whole-array expressions (the form
     segmentation had before it was compiled): the reference the compiled pass must match bit
-    for bit."""
+    for bit. Millimetres are converted as `Capture.frame_m` converts them."""
     u0, v0, u1, v1 = box
-    crop = depth[v0:v1, u0:u1]
+    crop = depth_mm_to_m(depth[v0:v1, u0:u1]) if depth.dtype == np.uint16 else depth[v0:v1, u0:u1]
+    assert scale == (np.float32(0.001) if depth.dtype == np.uint16 else 1.0)
     z_near, z_far, radius2, top, bottom, ball2 = bounds
     in_range = (crop >= z_near) & (crop <= z_far)
     dx, dy, dz = (crop * (R[i, 0] * ray_x[None, :] + (R[i, 1] * ray_y[:, None] + R[i, 2])) + t[i]
@@ -49,16 +51,22 @@ def _numpy_region_pixels(depth, box, ray_x, ray_y, R, t, bounds, planes, masked)
     return rows, cols, points, n_region
 
 
-@pytest.mark.parametrize("source", ["sample", "scene"])
+@pytest.mark.parametrize("source", ["sample", "scene", "scene-mm"])
 def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
     """The service's path (`segment_and_cut`: region test and plane cut in one compiled pass)
     against numpy on every frame it segments: on the sample, and on a scene whose floor, wall
-    and table reach into the region."""
-    from benchmarks.scene_latency import scene_capture
+    and table reach into the region, in metres and in millimetres."""
+    from dataclasses import replace
+
+    from benchmarks.scene_latency import _mm, scene_capture
     from service.pipeline import segment
     from service.pipeline.flow import segment_and_cut
 
     capture = read_wire(SAMPLE_CAPTURE) if source == "sample" else scene_capture(18)
+    if source == "scene-mm":
+        capture = replace(capture, depth=_mm(capture))
+    if source == "sample":
+        assert capture.depth.dtype == np.uint16
     prep = load_bundle(DEFAULT_BUNDLE, threads=1).preprocessing
     calls: list = []
     kernel = segment._region_pixels
@@ -76,7 +84,7 @@ def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
     monkeypatch.setattr(segment, "_region_pixels", both)
     crops, planes = segment_and_cut(capture, prep.region, prep.support)
     assert all(c is not None for c in crops)
-    if source == "scene":
+    if source != "sample":
         # The pooled frames twice: for the search, then with the planes' cut like every frame.
         assert {p.kind for p in planes} >= {"floor", "vertical"}
         assert len(calls) == capture.n_frames + prep.support.frames
