@@ -51,10 +51,16 @@ def warm_up(bundle: Bundle) -> Timings:
     capture = sphere_capture()
     np.savez_compressed(buf, depth=(capture.depth_m * 1000).astype(np.uint16))
     with np.load(io.BytesIO(buf.getvalue())) as npz:
-        millimetres = replace(capture, depth=npz["depth"])
+        millimetres = npz["depth"]
+    # Segmentation is compiled once per kind of depth array: millimetres (as robots send them)
+    # or metres, writable (a session's frames) or read-only (a request's stack is a view of its
+    # body); a kind first met by a request cost it about a second.
+    for depth in (millimetres, capture.depth_m):
+        for writable in (True, False):
+            frames = depth.copy()
+            frames.setflags(write=writable)
+            fuse_capture(replace(capture, depth=frames), bundle.preprocessing)
     timings = Timings()
-    # Segmentation is compiled once per depth type: millimetres (as robots send them) and metres.
-    fuse_capture(millimetres, bundle.preprocessing)
     points = fuse_capture(capture, bundle.preprocessing, timings=timings)
     classify_cloud(points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings)
     return timings
