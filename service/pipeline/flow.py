@@ -203,8 +203,9 @@ def segment_and_cut(
     reference path, which sessions take and `fuse_segmented` runs when given no planes).
 
     Faster: the planes are searched for on the crops of the frames the search pools, segmented
-    first, and every other frame's region points are cut before its crop is built, so no crop
-    holding the floor and the wall is built and then rebuilt without them. That holds the
+    first; then every frame's region points are cut in the compiled pass before its crop is
+    built (the pooled frames segmented once more), so no crop holding the floor and the wall is
+    cut again in numpy. That holds the
     reference's bits while every frame keeps a pixel in the region (the pooled frames and the
     wrist axis are then those of all frames); when one does not, the reference path runs
     instead.
