@@ -55,12 +55,14 @@ def warm_up(bundle: Bundle) -> Timings:
     # Segmentation is compiled once per kind of depth array: millimetres (as robots send them)
     # or metres, writable (a session's frames) or read-only (a request's stack is a view of its
     # body); a kind first met by a request cost it about a second.
-    for depth in (millimetres, capture.depth_m):
-        for writable in (True, False):
-            frames = depth.copy()
-            frames.setflags(write=writable)
-            fuse_capture(replace(capture, depth=frames), bundle.preprocessing)
-    timings = Timings()
-    points = fuse_capture(capture, bundle.preprocessing, timings=timings)
+    # The last kind's fusion, metres and writable, is the one whose stages are returned.
+    kinds = ((millimetres, True), (millimetres, False), (capture.depth_m, False),
+             (capture.depth_m, True))  # fmt: skip
+    for depth, writable in kinds:
+        frames = depth.copy()
+        frames.setflags(write=writable)
+        timings = Timings()
+        points = fuse_capture(replace(capture, depth=frames), bundle.preprocessing,
+                              timings=timings)  # fmt: skip
     classify_cloud(points, bundle.encoder, bundle.classifier, bundle.preprocessing, timings)
     return timings

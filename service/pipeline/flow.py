@@ -239,7 +239,8 @@ def segment_and_cut(
         t_rest = time.perf_counter()
         # The pooled frames are segmented again with the cut (the compiled pass, the same
         # bits as cutting their crops, and faster than `cut_support` of each); the others once.
-        again = list(range(n)) if found else [i for i in range(n) if i not in set(picks)]
+        pooled = set(picks)
+        again = list(range(n)) if found else [i for i in range(n) if i not in pooled]
         tested = dict(zip(again, _segment_frames(capture, region, again, cut if found else None),
                           strict=True))  # fmt: skip
         for i, (crop, _) in zip(picks, first, strict=True):
