@@ -91,8 +91,7 @@ def _meta(capture: Capture) -> dict:
 
 
 def naive_points(capture: Capture, config: FusionConfig) -> np.ndarray:
-    """Every frame integrated whole, in the gripper frame, with the service's TSDF settings
-    (enough voxel blocks for the room)."""
+    """Every frame integrated whole, in the gripper frame, with the service's TSDF settings."""
     crops = []
     rows, cols = np.indices(capture.depth_m.shape[1:])
     for d in capture.depth_m:
@@ -100,9 +99,7 @@ def naive_points(capture: Capture, config: FusionConfig) -> np.ndarray:
                           rows=rows.ravel(), cols=cols.ravel(), points_m=np.zeros((0, 3)),
                           origin_m=np.zeros(3)))  # fmt: skip
     T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
-    big = FusionConfig(voxel_size_m=config.voxel_size_m, sdf_trunc_m=config.sdf_trunc_m,
-                       block_count=200_000)  # fmt: skip
-    return fuse_crops(crops, T_G_camera, big)
+    return fuse_crops(crops, T_G_camera, config)
 
 
 def segment_paths_ms(capture: Capture, prep: Preprocessing, repeats: int = 7) -> tuple:

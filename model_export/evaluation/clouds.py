@@ -49,6 +49,8 @@ _RENDER_SOURCES = (
     "model_export/evaluation/clouds.py",
     "service/pipeline/segment.py",
     "service/pipeline/fusion.py",
+    "service/pipeline/surface.py",
+    "service/pipeline/compiled.py",
     "service/pipeline/flow.py",
     "service/pipeline/support.py",
 )

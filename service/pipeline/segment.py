@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from service.errors import InvalidCapture
 from service.pipeline.capture import MM_TO_M, Intrinsics
+from service.pipeline.compiled import compiled
 
 MAX_RADIUS_M = 1.0
 MAX_BOTTOM_M = 2.5
@@ -110,7 +110,7 @@ def _pixel_box(
     return u0, v0, u1, v1, z_near, z_far
 
 
-@numba.njit(nogil=True, cache=False)
+@compiled
 def _region_pixels(
     depth: np.ndarray,
     scale: np.float32,

@@ -13,20 +13,23 @@ from tests.conftest import REPO
 _KINDS = """
 import json
 from service.bundle import load_bundle
-from service.pipeline import segment
+from service.pipeline import segment, surface
 from service.settings import DEFAULT_BUNDLE
 from service.warmup import warm_up
 warm_up(load_bundle(DEFAULT_BUNDLE, threads=1))
 kinds = {(str(s[0].dtype), s[0].mutable) for s in segment._region_pixels.signatures}
-print(json.dumps(sorted(kinds)))
+print(json.dumps({"segment": sorted(kinds), "surface": len(surface._zero_crossings.signatures)}))
 """
 
 
-def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_a_request_brings():
+def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_and_the_surface_pass():
     # A request's stack is a read-only view of its body, a session's frames are writable; both
     # come as millimetres or metres. Each kind is its own compiled specialisation, about a
     # second of the first request that brings it.
     out = subprocess.run([sys.executable, "-c", _KINDS], cwd=REPO, capture_output=True,
                          text=True, timeout=300, check=True)  # fmt: skip
-    kinds = {tuple(k) for k in json.loads(out.stdout.strip().splitlines()[-1])}
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    kinds = {tuple(k) for k in compiled["segment"]}
     assert kinds >= {("uint16", True), ("uint16", False), ("float32", True), ("float32", False)}
+    # The surface extraction meets one kind of grid: compiled (or loaded) at start-up too.
+    assert compiled["surface"] == 1

@@ -1,0 +1,278 @@
+"""The truncated signed distance function of the crops, block by block, as open3d builds it.
+
+The same voxels as open3d 0.20's CPU `VoxelBlockGrid` with `compute_unique_block_coordinates`
+then `integrate` per frame (tested bit for bit, voxel by voxel), 3-4x faster on these cores:
+
+- touch: every 4th pixel of every 4th row with 0 < depth < depth_max casts a ray from the
+  camera centre through its unit-depth point (the camera pose as open3d inverts the extrinsic
+  again, in float64, then float32), sampled at 4 evenly spaced depths from max(d - trunc, 0)
+  to min(d + trunc, depth_max); the blocks of 8^3 voxels the samples fall in are the frame's;
+- integrate: every voxel of each of the frame's blocks is moved into the camera (float32,
+  ((x e00 + y e01) + z e02) + e03) and projected (u = (fx x) (1 / z) + cx); inside the image,
+  at the pixel (int(u), int(v)) with a depth d in (0, depth_max] and d - z >= -trunc, it takes
+  the weighted mean tsdf = (w tsdf + min(d - z, trunc) / trunc) (1 / (w + 1)), w = w + 1.
+
+All of it in float32 in that order, without fused multiply-adds (numba's default): with them
+the voxels differ.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.pipeline.compiled import compiled
+
+BLOCK_RESOLUTION = 8  # voxels along a block's side
+R = BLOCK_RESOLUTION
+RR = R * R
+TOUCH_STRIDE = 4  # pixels: open3d touches blocks from every 4th pixel of every 4th row
+TOUCH_SAMPLES = 4  # depths along each such pixel's ray
+
+
+@dataclass(frozen=True)
+class Tsdf:
+    """The allocated blocks (in the order first touched) and their voxels.
+
+    blocks : (B, 3) int32, block coordinates (a block spans 8 voxels from 8 * coordinate).
+    tsdf, weight : (B, 8, 8, 8) float32, indexed [block, z, y, x]; weight 0 where no frame
+        integrated the voxel.
+    """
+
+    blocks: np.ndarray
+    tsdf: np.ndarray
+    weight: np.ndarray
+
+
+def integrate_depth(
+    depths: Sequence[np.ndarray],
+    intrinsics: Sequence[np.ndarray],
+    T_G_camera: np.ndarray,
+    voxel_size_m: float,
+    sdf_trunc_m: float,
+    depth_max_m: float,
+) -> Tsdf | None:
+    """Integrate the depth images in turn at their poses.
+
+    Parameters
+    ----------
+    depths : N (H, W) float32, metres, 0 invalid.
+    intrinsics : N (3, 3) float64 camera matrices of those images.
+    T_G_camera : (N, 4, 4) float64, camera poses in the fusion frame.
+    voxel_size_m, sdf_trunc_m, depth_max_m : open3d's voxel size, truncation (voxel_size
+        * trunc_voxel_multiplier) and depth_max.
+
+    Returns
+    -------
+    Tsdf, or None when no image touches a block (open3d refuses such a frame; it is skipped).
+    """
+    voxel = np.float32(voxel_size_m)
+    # (voxel size, truncation, depth_max) as open3d holds them: float32, the truncation the
+    # voxel size times the multiplier it is given.
+    limits = np.array([voxel, voxel * np.float32(sdf_trunc_m / voxel_size_m), depth_max_m],
+                      dtype=np.float32)  # fmt: skip
+    # open3d is handed numpy's inverse as the extrinsic: integrate casts it to float32, the
+    # touch inverts it once more (float64).
+    extrinsics = np.linalg.inv(np.asarray(T_G_camera, dtype=np.float64))
+    touched = []
+    for depth, K, E in zip(depths, intrinsics, extrinsics, strict=True):
+        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        K = np.ascontiguousarray(K, dtype=np.float64)
+        blocks = _touched_blocks(depth, K, E, limits)
+        if blocks.shape[0]:
+            touched.append((depth, K, E, blocks))
+    if not touched:
+        return None
+    every = np.concatenate([b for *_, b in touched])
+    table, low = _block_table(every)
+    keys = np.empty_like(every)
+    ids, n_blocks = [], 0
+    for *_, blocks in touched:
+        frame_ids, n_blocks = _block_ids(blocks, table, low, keys, n_blocks)
+        ids.append(frame_ids)
+    tsdf = np.zeros((n_blocks, R, R, R), dtype=np.float32)
+    weight = np.zeros((n_blocks, R, R, R), dtype=np.float32)
+    for (depth, K, E, _), frame_ids in zip(touched, ids, strict=True):
+        _integrate_frame(frame_ids, keys, tsdf, weight, depth, K, E, limits)
+    return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
+
+
+@compiled
+def _camera_pose(E: np.ndarray) -> np.ndarray:
+    """open3d's inverse of a rigid extrinsic (float64): R^T, and -(R^T t) summed in order."""
+    P = np.zeros((4, 4), dtype=np.float64)
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = E[j, i]
+    for i in range(3):
+        P[i, 3] = -((P[i, 0] * E[0, 3] + P[i, 1] * E[1, 3]) + P[i, 2] * E[2, 3])
+    P[3, 3] = 1.0
+    return P
+
+
+@compiled
+def _touched_blocks(depth: np.ndarray, K: np.ndarray, E: np.ndarray, limits: np.ndarray
+                    ) -> np.ndarray:  # fmt: skip
+    """(T, 3) int32: the frame's blocks, each once, in the order first touched."""
+    f32 = np.float32
+    voxel, trunc, depth_max = limits[0], limits[1], limits[2]
+    H, W = depth.shape
+    P = _camera_pose(E)
+    p = np.empty((3, 4), dtype=np.float32)
+    for i in range(3):
+        for j in range(4):
+            p[i, j] = f32(P[i, j])
+    fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
+    block_size = voxel * f32(R)
+    zero, one, steps = f32(0.0), f32(1.0), f32(TOUCH_SAMPLES - 1)
+    samples = np.empty(((H // TOUCH_STRIDE) * (W // TOUCH_STRIDE) * TOUCH_SAMPLES, 3), np.int32)
+    n = 0
+    for j in range(H // TOUCH_STRIDE):
+        y = j * TOUCH_STRIDE
+        for i in range(W // TOUCH_STRIDE):
+            x = i * TOUCH_STRIDE
+            d = depth[y, x]
+            if not (d > zero and d < depth_max):
+                continue
+            # The ray through the pixel's point at unit depth, in the fusion frame.
+            xc = ((f32(x) - cx) * one) / fx
+            yc = ((f32(y) - cy) * one) / fy
+            dx = (((xc * p[0, 0] + yc * p[0, 1]) + one * p[0, 2]) + p[0, 3]) - p[0, 3]
+            dy = (((xc * p[1, 0] + yc * p[1, 1]) + one * p[1, 2]) + p[1, 3]) - p[1, 3]
+            dz = (((xc * p[2, 0] + yc * p[2, 1]) + one * p[2, 2]) + p[2, 3]) - p[2, 3]
+            nearest, farthest = d - trunc, d + trunc
+            t_min = zero if nearest < zero else nearest
+            t_max = depth_max if depth_max < farthest else farthest
+            t_step = (t_max - t_min) / steps
+            t = t_min
+            for _ in range(TOUCH_SAMPLES):
+                samples[n, 0] = np.int32(np.floor((p[0, 3] + t * dx) / block_size))
+                samples[n, 1] = np.int32(np.floor((p[1, 3] + t * dy) / block_size))
+                samples[n, 2] = np.int32(np.floor((p[2, 3] + t * dz) / block_size))
+                n += 1
+                t += t_step
+    if n == 0:
+        return samples[:0].copy()
+    table, low = _block_table(samples[:n])
+    unique = np.empty((n, 3), dtype=np.int32)
+    m = 0
+    for k in range(n):
+        a, b, c = samples[k, 0] - low[0], samples[k, 1] - low[1], samples[k, 2] - low[2]
+        if table[a, b, c] < 0:
+            table[a, b, c] = m
+            unique[m] = samples[k]
+            m += 1
+    return unique[:m].copy()
+
+
+@compiled
+def _block_table(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A dense table over the blocks' bounding box, one block wider on every side, all -1,
+    and the box's lowest corner."""
+    low = blocks[0].astype(np.int64)
+    high = blocks[0].astype(np.int64)
+    for j in range(blocks.shape[0]):
+        for d in range(3):
+            low[d] = min(low[d], blocks[j, d])
+            high[d] = max(high[d], blocks[j, d])
+    low -= 1
+    size = high - low + 2
+    return np.full((size[0], size[1], size[2]), -1, dtype=np.int32), low
+
+
+@compiled
+def _block_ids(
+    blocks: np.ndarray,
+    table: np.ndarray,
+    low: np.ndarray,
+    keys: np.ndarray,
+    n_blocks: int,
+) -> tuple[np.ndarray, int]:
+    """The rows of the frame's (distinct) blocks in `keys`, allocating the new ones."""
+    ids = np.empty(blocks.shape[0], dtype=np.int32)
+    for k in range(blocks.shape[0]):
+        a, b, c = blocks[k, 0] - low[0], blocks[k, 1] - low[1], blocks[k, 2] - low[2]
+        if table[a, b, c] < 0:
+            table[a, b, c] = n_blocks
+            keys[n_blocks] = blocks[k]
+            n_blocks += 1
+        ids[k] = table[a, b, c]
+    return ids, n_blocks
+
+
+@compiled
+def _integrate_frame(
+    ids: np.ndarray,
+    keys: np.ndarray,
+    tsdf: np.ndarray,
+    weight: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    E: np.ndarray,
+    limits: np.ndarray,
+) -> None:
+    """Every voxel of the frame's blocks `ids`, updated in place.
+
+    Per z layer of a block, three loops over its 64 voxels, so that the compiler vectorises the
+    arithmetic (loops of 8 it does not): project and test the image bounds; read the depth; test
+    it and update. The float32 operations are open3d's, in its order."""
+    f32 = np.float32
+    voxel, trunc, depth_max = limits[0], limits[1], limits[2]
+    e = np.empty((3, 4), dtype=np.float32)
+    for i in range(3):
+        for j in range(4):
+            e[i, j] = f32(E[i, j])
+    fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
+    H, W = depth.shape
+    last_row, last_col = f32(H) - f32(1.0), f32(W) - f32(1.0)
+    pixels = depth.reshape(H * W)
+    tsdf_flat = tsdf.reshape(tsdf.size)
+    weight_flat = weight.reshape(weight.size)
+    zero, one, below = f32(0.0), f32(1.0), -trunc
+    axis = np.empty((3, 3, R), dtype=np.float32)  # [camera row, voxel axis, index]
+    s0 = np.empty(RR, dtype=np.float32)
+    s1 = np.empty(RR, dtype=np.float32)
+    s2 = np.empty(RR, dtype=np.float32)
+    z_cam = np.empty(RR, dtype=np.float32)
+    at = np.empty(RR, dtype=np.int32)
+    seen = np.empty(RR, dtype=np.float32)
+    for b in ids:
+        for k in range(R):
+            for a in range(3):
+                coordinate = f32(keys[b, a] * R + k) * voxel
+                for r in range(3):
+                    axis[r, a, k] = coordinate * e[r, a]
+        for yv in range(R):
+            for xv in range(R):
+                s0[yv * R + xv] = axis[0, 0, xv] + axis[0, 1, yv]
+                s1[yv * R + xv] = axis[1, 0, xv] + axis[1, 1, yv]
+                s2[yv * R + xv] = axis[2, 0, xv] + axis[2, 1, yv]
+        for zv in range(R):
+            q0, q1, q2 = axis[0, 2, zv], axis[1, 2, zv], axis[2, 2, zv]
+            for j in range(RR):
+                zc = (s2[j] + q2) + e[2, 3]
+                xc = (s0[j] + q0) + e[0, 3]
+                yc = (s1[j] + q1) + e[1, 3]
+                inv_z = one / zc
+                u = (fx * xc) * inv_z + cx
+                v = (fy * yc) * inv_z + cy
+                inside = (zc > zero) & (v >= zero) & (u >= zero) & (v <= last_row) & (u <= last_col)
+                z_cam[j] = zc
+                column = np.int32(u if inside else zero)
+                row = np.int32(v if inside else zero)
+                at[j] = (row * W + column) if inside else np.int32(-1)
+            for j in range(RR):
+                seen[j] = pixels[at[j]] if at[j] >= 0 else zero
+            base = (b * R + zv) * RR
+            for j in range(RR):
+                d = seen[j]
+                sdf = d - z_cam[j]
+                keep = (~(d <= zero)) & (~(d > depth_max)) & (~(sdf < below))
+                sdf = (sdf if sdf < trunc else trunc) / trunc
+                w = weight_flat[base + j]
+                t = tsdf_flat[base + j]
+                mean = (w * t + sdf) * (one / (w + one))
+                tsdf_flat[base + j] = mean if keep else t
+                weight_flat[base + j] = (w + one) if keep else w
