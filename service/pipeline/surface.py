@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.pipeline.compiled import compiled
+from service.pipeline.compiled import compiled_ieee
 from service.pipeline.tsdf import BLOCK_RESOLUTION, Tsdf, _block_table
 
 R = BLOCK_RESOLUTION
@@ -33,7 +33,7 @@ def surface_points(volume: Tsdf, weight_threshold: float, voxel_size_m: float) -
                            np.float32(voxel_size_m))  # fmt: skip
 
 
-@compiled
+@compiled_ieee
 def _zero_crossings(
     keys: np.ndarray,
     tsdf: np.ndarray,

@@ -1,7 +1,8 @@
 """The truncated signed distance function of the crops, block by block, as open3d builds it.
 
 The same voxels as open3d 0.20's CPU `VoxelBlockGrid` with `compute_unique_block_coordinates`
-then `integrate` per frame (tested bit for bit, voxel by voxel), 3-4x faster on these cores:
+then `integrate` per frame (tested bit for bit, voxel by voxel). With `surface.surface_points`
+the fusion of a 36-view scene takes 17.7 ms against open3d's 64.6 (in process, interleaved):
 
 - touch: every 4th pixel of every 4th row with 0 < depth < depth_max casts a ray from the
   camera centre through its unit-depth point (the camera pose as open3d inverts the extrinsic
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.pipeline.compiled import compiled
+from service.pipeline.compiled import compiled_ieee
 
 BLOCK_RESOLUTION = 8  # voxels along a block's side
 R = BLOCK_RESOLUTION
@@ -99,7 +100,7 @@ def integrate_depth(
     return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
 
 
-@compiled
+@compiled_ieee
 def _camera_pose(E: np.ndarray) -> np.ndarray:
     """open3d's inverse of a rigid extrinsic (float64): R^T, and -(R^T t) summed in order."""
     P = np.zeros((4, 4), dtype=np.float64)
@@ -112,7 +113,7 @@ def _camera_pose(E: np.ndarray) -> np.ndarray:
     return P
 
 
-@compiled
+@compiled_ieee
 def _touched_blocks(depth: np.ndarray, K: np.ndarray, E: np.ndarray, limits: np.ndarray
                     ) -> np.ndarray:  # fmt: skip
     """(T, 3) int32: the frame's blocks, each once, in the order first touched."""
@@ -167,7 +168,7 @@ def _touched_blocks(depth: np.ndarray, K: np.ndarray, E: np.ndarray, limits: np.
     return unique[:m].copy()
 
 
-@compiled
+@compiled_ieee
 def _block_table(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A dense table over the blocks' bounding box, one block wider on every side, all -1,
     and the box's lowest corner."""
@@ -182,7 +183,7 @@ def _block_table(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.full((size[0], size[1], size[2]), -1, dtype=np.int32), low
 
 
-@compiled
+@compiled_ieee
 def _block_ids(
     blocks: np.ndarray,
     table: np.ndarray,
@@ -202,7 +203,7 @@ def _block_ids(
     return ids, n_blocks
 
 
-@compiled
+@compiled_ieee
 def _integrate_frame(
     ids: np.ndarray,
     keys: np.ndarray,
@@ -226,53 +227,82 @@ def _integrate_frame(
             e[i, j] = f32(E[i, j])
     fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
     H, W = depth.shape
+    width = np.int32(W)
     last_row, last_col = f32(H) - f32(1.0), f32(W) - f32(1.0)
     pixels = depth.reshape(H * W)
     tsdf_flat = tsdf.reshape(tsdf.size)
     weight_flat = weight.reshape(weight.size)
-    zero, one, below = f32(0.0), f32(1.0), -trunc
     axis = np.empty((3, 3, R), dtype=np.float32)  # [camera row, voxel axis, index]
-    s0 = np.empty(RR, dtype=np.float32)
-    s1 = np.empty(RR, dtype=np.float32)
-    s2 = np.empty(RR, dtype=np.float32)
-    z_cam = np.empty(RR, dtype=np.float32)
+    scratch = np.empty((6, RR), dtype=np.float32)
     at = np.empty(RR, dtype=np.int32)
-    seen = np.empty(RR, dtype=np.float32)
-    for b in ids:
-        for k in range(R):
-            for a in range(3):
-                coordinate = f32(keys[b, a] * R + k) * voxel
-                for r in range(3):
-                    axis[r, a, k] = coordinate * e[r, a]
-        for yv in range(R):
-            for xv in range(R):
-                s0[yv * R + xv] = axis[0, 0, xv] + axis[0, 1, yv]
-                s1[yv * R + xv] = axis[1, 0, xv] + axis[1, 1, yv]
-                s2[yv * R + xv] = axis[2, 0, xv] + axis[2, 1, yv]
-        for zv in range(R):
-            q0, q1, q2 = axis[0, 2, zv], axis[1, 2, zv], axis[2, 2, zv]
-            for j in range(RR):
-                zc = (s2[j] + q2) + e[2, 3]
-                xc = (s0[j] + q0) + e[0, 3]
-                yc = (s1[j] + q1) + e[1, 3]
-                inv_z = one / zc
-                u = (fx * xc) * inv_z + cx
-                v = (fy * yc) * inv_z + cy
-                inside = (zc > zero) & (v >= zero) & (u >= zero) & (v <= last_row) & (u <= last_col)
-                z_cam[j] = zc
-                column = np.int32(u if inside else zero)
-                row = np.int32(v if inside else zero)
-                at[j] = (row * W + column) if inside else np.int32(-1)
-            for j in range(RR):
-                seen[j] = pixels[at[j]] if at[j] >= 0 else zero
-            base = (b * R + zv) * RR
-            for j in range(RR):
-                d = seen[j]
-                sdf = d - z_cam[j]
-                keep = (~(d <= zero)) & (~(d > depth_max)) & (~(sdf < below))
-                sdf = (sdf if sdf < trunc else trunc) / trunc
-                w = weight_flat[base + j]
-                t = tsdf_flat[base + j]
-                mean = (w * t + sdf) * (one / (w + one))
-                tsdf_flat[base + j] = mean if keep else t
-                weight_flat[base + j] = (w + one) if keep else w
+    for k in range(ids.shape[0]):
+        _integrate_block(ids[k], keys, tsdf_flat, weight_flat, pixels, width, e, fx, fy, cx,
+                         cy, voxel, trunc, depth_max, last_row, last_col, axis, scratch,
+                         at)  # fmt: skip
+
+
+@compiled_ieee
+def _integrate_block(
+    b: int,
+    keys: np.ndarray,
+    tsdf_flat: np.ndarray,
+    weight_flat: np.ndarray,
+    pixels: np.ndarray,
+    width: np.int32,
+    e: np.ndarray,
+    fx: np.float32,
+    fy: np.float32,
+    cx: np.float32,
+    cy: np.float32,
+    voxel: np.float32,
+    trunc: np.float32,
+    depth_max: np.float32,
+    last_row: np.float32,
+    last_col: np.float32,
+    axis: np.ndarray,
+    scratch: np.ndarray,
+    at: np.ndarray,
+) -> None:
+    """`_integrate_frame`'s work on one block, in the scratch arrays given."""
+    f32 = np.float32
+    zero, one, below = f32(0.0), f32(1.0), -trunc
+    s0, s1, s2, z_cam, seen = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    # Locals, not array reads, in the loops: stores there could alias the array.
+    e03, e13, e23 = e[0, 3], e[1, 3], e[2, 3]
+    for k in range(R):
+        for a in range(3):
+            coordinate = f32(keys[b, a] * R + k) * voxel
+            for r in range(3):
+                axis[r, a, k] = coordinate * e[r, a]
+    for yv in range(R):
+        for xv in range(R):
+            s0[yv * R + xv] = axis[0, 0, xv] + axis[0, 1, yv]
+            s1[yv * R + xv] = axis[1, 0, xv] + axis[1, 1, yv]
+            s2[yv * R + xv] = axis[2, 0, xv] + axis[2, 1, yv]
+    for zv in range(R):
+        q0, q1, q2 = axis[0, 2, zv], axis[1, 2, zv], axis[2, 2, zv]
+        for j in range(RR):
+            zc = (s2[j] + q2) + e23
+            xc = (s0[j] + q0) + e03
+            yc = (s1[j] + q1) + e13
+            inv_z = one / zc
+            u = (fx * xc) * inv_z + cx
+            v = (fy * yc) * inv_z + cy
+            inside = (zc > zero) & (v >= zero) & (u >= zero) & (v <= last_row) & (u <= last_col)
+            z_cam[j] = zc
+            column = np.int32(u if inside else zero)
+            row = np.int32(v if inside else zero)
+            at[j] = (row * width + column) if inside else np.int32(-1)
+        for j in range(RR):
+            seen[j] = pixels[at[j]] if at[j] >= 0 else zero
+        base = (b * R + zv) * RR
+        for j in range(RR):
+            d = seen[j]
+            sdf = d - z_cam[j]
+            keep = (~(d <= zero)) & (~(d > depth_max)) & (~(sdf < below))
+            sdf = (sdf if sdf < trunc else trunc) / trunc
+            w = weight_flat[base + j]
+            t = tsdf_flat[base + j]
+            mean = (w * t + sdf) * (one / (w + one))
+            tsdf_flat[base + j] = mean if keep else t
+            weight_flat[base + j] = (w + one) if keep else w
