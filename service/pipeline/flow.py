@@ -173,9 +173,16 @@ def _segment_frames(
                                     region, cut)  # fmt: skip
 
     # Frames are independent until integration: both cores segment them (the compiled pass
-    # releases the GIL), in order, each frame the same bits as alone.
+    # releases the GIL), each frame the same bits as alone. One task a thread, every
+    # SEGMENT_THREADS-th frame, rather than one a frame: fewer hand-offs (90 views 84.8 ->
+    # 71.0 ms with the support search, 36 views unchanged; measured interleaved).
     if len(which) >= SEGMENT_IN_PARALLEL_FROM:
-        return list(_segment_pool().map(one, which))
+        shares = [which[k::SEGMENT_THREADS] for k in range(SEGMENT_THREADS)]
+        done = list(_segment_pool().map(lambda share: [one(i) for i in share], shares))
+        out: list[tuple[Crop | None, bool]] = [(None, False)] * len(which)
+        for k, segmented in enumerate(done):
+            out[k::SEGMENT_THREADS] = segmented
+        return out
     return [one(i) for i in which]
 
 
