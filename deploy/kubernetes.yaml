@@ -23,7 +23,7 @@ spec:
           image: garment-classifier:latest
           ports: [{containerPort: 8000}]
           env:
-            - {name: GARMENT_MAX_CONCURRENT_REQUESTS, value: "2"}
+            - {name: GARMENT_MAX_CONCURRENT_REQUESTS, value: "1"}
             - {name: GARMENT_MAX_BODY_BYTES, value: "268435456"}
             - {name: HOME, value: /tmp}
             - {name: TMPDIR, value: /tmp}
@@ -35,9 +35,10 @@ spec:
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
           resources:
-            # Memory from the measured RSS (benchmarks/soak.py): 10 clients for 5 min, at most
-            # 714 MiB after the warm-up, peak 714 (reports/soak.json); 4 clients for 2 min, peak
-            # 755 (reports/soak_4clients.json). The limit leaves 1.7x the peak.
+            # Memory from the measured RSS (benchmarks/soak.py, one worker slot): 10 clients for
+            # 5 min, at most 608 MiB after the warm-up, peak 608 (reports/soak.json); 4 clients
+            # for 2 min, peak 602 (reports/soak_4clients.json). With GARMENT_MAX_CONCURRENT_
+            # REQUESTS=2 the peak was 688-701 MiB. The limit leaves 2.1x the peak.
             requests: {cpu: "2", memory: 768Mi}
             limits: {cpu: "2", memory: 1280Mi}
           livenessProbe:

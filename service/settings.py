@@ -20,10 +20,15 @@ class Settings(BaseSettings):
     max_body_bytes: int = 256 * 1024 * 1024
     # The whole body must arrive within this; a trickling upload is cut off with 408.
     body_timeout_s: float = 60.0
-    max_concurrent_requests: int = 2
+    # One request runs the pipeline at a time: it already keeps both cores busy (segmentation
+    # and ONNX Runtime on two threads each), so a second beside it added no throughput (4
+    # clients: 6.17 answered captures/s with one slot, 6.18 with two, one run after the
+    # other) and held a second request's buffers (RSS peak 602 against 688 MiB;
+    # reports/soak_4clients.json).
+    max_concurrent_requests: int = 1
     # Requests beyond the running ones wait here (at most this many, each at most this long)
     # before 503 overloaded: a burst of a few robots is absorbed, a flood is refused at once.
-    max_queued_requests: int = 8
+    max_queued_requests: int = 12
     queue_wait_s: float = 2.0
     # Sessions (POST /v1/sessions): at most this many open at once, each closed after this
     # many idle seconds, each holding at most this many bytes of segmented frames.
