@@ -11,9 +11,10 @@ RUN pip install --no-cache-dir .
 COPY bundles ./bundles
 ENV GARMENT_HOST=0.0.0.0 GARMENT_PORT=8000 GARMENT_BUNDLE_DIR=/app/bundles/default MALLOC_ARENA_MAX=2 \
     NUMBA_CACHE_DIR=/app/.numba-cache
-# The segmentation's machine code compiled once here, by the service's own warm-up, and loaded at
-# every start (0.8 s instead of 9.8, 42 MiB less RSS; `service.pipeline.segment._compiled`).
-# Under a read-only root filesystem numba skips this folder and compiles under $HOME instead.
+# The compiled kernels (segmentation, TSDF, surface points) built once here by the service's own
+# warm-up and loaded at every start: ready about 1 s after the imports instead of 9-10 s, RSS
+# lower (`service/pipeline/compiled.py`). Under a read-only root filesystem numba skips this
+# folder and compiles under $HOME (the manifest's /tmp) at the first start instead.
 RUN python -c "from pathlib import Path; from service.bundle import load_bundle; \
 from service.warmup import warm_up; warm_up(load_bundle(Path('/app/bundles/default')))" \
  && chown -R nobody /app/.numba-cache

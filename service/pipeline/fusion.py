@@ -62,10 +62,11 @@ def fuse_crops(
     -------
     (M, 3) float32, metres, gravity-aligned gripper frame.
     """
-    grid = integrate_crops(crops, T_G_camera, config)
-    points = surface_points(grid, config.weight_threshold, config.voxel_size_m)
-    # The voxel hash map is filled by parallel threads, so its block order varies from run to
-    # run; a canonical order makes the seeded sampling, and so the answer, reproducible.
+    volume = integrate_crops(crops, T_G_camera, config)
+    points = surface_points(volume, config.weight_threshold, config.voxel_size_m)
+    # A canonical order, on which the seeded sampling and so the answer depend: the one every
+    # stored cloud has (open3d's extraction, used before, gave its points in a different order
+    # on every run).
     return points[np.lexsort((points[:, 2], points[:, 1], points[:, 0]))]
 
 
