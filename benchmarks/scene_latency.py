@@ -92,12 +92,7 @@ def _meta(capture: Capture) -> dict:
 
 def naive_points(capture: Capture, config: FusionConfig) -> np.ndarray:
     """Every frame integrated whole, in the gripper frame, with the service's TSDF settings."""
-    crops = []
-    rows, cols = np.indices(capture.depth_m.shape[1:])
-    for d in capture.depth_m:
-        crops.append(Crop(depth_m=d, intrinsics=capture.intrinsics, n_valid=int((d > 0).sum()),
-                          rows=rows.ravel(), cols=cols.ravel(), points_m=np.zeros((0, 3)),
-                          origin_m=np.zeros(3)))  # fmt: skip
+    crops = [Crop.of_image(d, capture.intrinsics, np.zeros(3)) for d in capture.depth_m]
     T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
     return fuse_crops(crops, T_G_camera, config)
 

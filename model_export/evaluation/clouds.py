@@ -142,18 +142,19 @@ def view_crops(
     for i, crop in enumerate(cut_support(c, planes, support.margin_m) for c in crops):
         if crop is None:
             continue
-        vv, uu = np.nonzero(crop.depth_m > 0)
+        image = crop.depth_m
+        vv, uu = np.nonzero(image > 0)
         side = int(max(vv.max() - vv.min(), uu.max() - uu.min())) + 1
         cv, cu = 0.5 * (vv.max() + vv.min()), 0.5 * (uu.max() + uu.min())
         # Nearest-neighbour resampling: averaging would blend garment and background depths.
         grid = (np.arange(crop_px) + 0.5) * side / crop_px - 0.5 * side
         rows = np.round(cv + grid).astype(int)
         cols = np.round(cu + grid).astype(int)
-        h, w = crop.depth_m.shape
+        h, w = image.shape
         inside = (rows[:, None] >= 0) & (rows[:, None] < h) & (cols >= 0) & (cols < w)
-        z = crop.depth_m[np.clip(rows, 0, h - 1)[:, None], np.clip(cols, 0, w - 1)]
+        z = image[np.clip(rows, 0, h - 1)[:, None], np.clip(cols, 0, w - 1)]
         z = np.where(inside & (z > 0), z, np.nan)
-        out[i] = (z - np.median(crop.depth_m[vv, uu])).astype(np.float16)
+        out[i] = (z - np.median(image[vv, uu])).astype(np.float16)
     return out
 
 

@@ -78,8 +78,7 @@ def integrate_crops(
     block."""
     kept = [i for i, crop in enumerate(crops) if crop is not None]
     volume = integrate_depth(
-        [crops[i].depth_m for i in kept],  # type: ignore[union-attr]
-        [crops[i].intrinsics.matrix() for i in kept],  # type: ignore[union-attr]
+        [crop for crop in crops if crop is not None],
         np.asarray(T_G_camera, dtype=np.float64)[kept],
         voxel_size_m=config.voxel_size_m,
         sdf_trunc_m=config.sdf_trunc_m,

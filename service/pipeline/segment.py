@@ -62,19 +62,40 @@ class Region:
 
 @dataclass(frozen=True)
 class Crop:
-    """A segmented depth crop: pixels outside the region are 0, intrinsics moved to the crop.
+    """A segmented depth crop, its kept pixels only, intrinsics moved to the crop.
 
-    rows, cols : (K,) int64 crop pixels kept; points_m : (K, 3) float32, metres, their points
-    with world axes and the origin at `origin_m` (the gripper, (3,) float64 world).
+    values_m : (K,) float32, metres, the depths of the crop pixels kept, rows, cols : (K,) int64;
+    points_m : (K, 3) float32, metres, their points with world axes and the origin at
+    `origin_m` (the gripper, (3,) float64 world). `depth_m` is the crop as an image.
     """
 
-    depth_m: np.ndarray
+    values_m: np.ndarray
     intrinsics: Intrinsics
     n_valid: int
     rows: np.ndarray
     cols: np.ndarray
     points_m: np.ndarray
     origin_m: np.ndarray
+
+    @property
+    def depth_m(self) -> np.ndarray:
+        """(height, width) float32, metres: the kept depths, 0 elsewhere, built on each call.
+
+        A crop holds its kept pixels only (a garment fills a few percent of its box): a
+        request's crops held as images took 26.1 MB of the sample's 36 frames, as pixels 8.7."""
+        image = np.zeros((self.intrinsics.height, self.intrinsics.width), dtype=np.float32)
+        image[self.rows, self.cols] = self.values_m
+        return image
+
+    @classmethod
+    def of_image(cls, depth_m: np.ndarray, intrinsics: Intrinsics, origin_m: np.ndarray) -> Crop:
+        """A crop of a whole depth image's nonzero pixels (NaN among them), without their points
+        (fusion needs none)."""
+        depth_m = np.asarray(depth_m, dtype=np.float32)
+        rows, cols = np.nonzero(depth_m)
+        return cls(values_m=depth_m[rows, cols], intrinsics=intrinsics, n_valid=int(rows.size),
+                   rows=rows, cols=cols, points_m=np.zeros((0, 3), dtype=np.float32),
+                   origin_m=np.asarray(origin_m, dtype=np.float64))  # fmt: skip
 
 
 def _region_corners_world(p_gripper_world: np.ndarray, region: Region) -> np.ndarray:
@@ -278,7 +299,7 @@ def segment_frame_tested(
         height=v1 - v0,
     )
     crop_out = Crop(
-        depth_m=masked,
+        values_m=masked[rows, cols],
         intrinsics=crop_intr,
         n_valid=int(rows.size),
         rows=rows,

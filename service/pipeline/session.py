@@ -77,7 +77,7 @@ def _crop_bytes(crop: Crop | None) -> int:
     """What the crop takes once held (`_compact`: 4-byte pixel indices)."""
     if crop is None:
         return 0
-    return crop.depth_m.nbytes + 4 * (len(crop.rows) + len(crop.cols)) + crop.points_m.nbytes
+    return crop.values_m.nbytes + 4 * (len(crop.rows) + len(crop.cols)) + crop.points_m.nbytes
 
 
 def added_bytes(crops: list[Crop | None], n_frames: int) -> int:

@@ -238,8 +238,6 @@ def cut_support(crop: Crop | None, planes: list[Plane], margin_m: float) -> Crop
         return crop
     if not keep.any():
         return None
-    depth = np.zeros_like(crop.depth_m)
-    rows, cols = crop.rows[keep], crop.cols[keep]
-    depth[rows, cols] = crop.depth_m[rows, cols]
-    return replace(crop, depth_m=depth, n_valid=int(keep.sum()), rows=rows, cols=cols,
+    return replace(crop, values_m=crop.values_m[keep], n_valid=int(keep.sum()),
+                   rows=crop.rows[keep], cols=crop.cols[keep],
                    points_m=crop.points_m[keep])  # fmt: skip

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.pipeline.compiled import compiled_ieee
+from service.pipeline.segment import Crop
 
 BLOCK_RESOLUTION = 8  # voxels along a block's side
 R = BLOCK_RESOLUTION
@@ -48,26 +49,24 @@ class Tsdf:
 
 
 def integrate_depth(
-    depths: Sequence[np.ndarray],
-    intrinsics: Sequence[np.ndarray],
+    crops: Sequence[Crop],
     T_G_camera: np.ndarray,
     voxel_size_m: float,
     sdf_trunc_m: float,
     depth_max_m: float,
 ) -> Tsdf | None:
-    """Integrate the depth images in turn at their poses.
+    """Integrate the crops' depth in turn at their poses.
 
     Parameters
     ----------
-    depths : N (H, W) float32, metres, 0 invalid.
-    intrinsics : N (3, 3) float64 camera matrices of those images.
+    crops : N segmented crops (their kept pixels; each is made an image once, to integrate).
     T_G_camera : (N, 4, 4) float64, camera poses in the fusion frame.
     voxel_size_m, sdf_trunc_m, depth_max_m : open3d's voxel size, truncation (voxel_size
         * trunc_voxel_multiplier) and depth_max.
 
     Returns
     -------
-    Tsdf, or None when no image touches a block (open3d refuses such a frame; it is skipped).
+    Tsdf, or None when no crop touches a block (open3d refuses such a frame; it is skipped).
     """
     voxel = np.float32(voxel_size_m)
     # (voxel size, truncation, depth_max) as open3d holds them: float32, the truncation the
@@ -78,12 +77,19 @@ def integrate_depth(
     # touch inverts it once more (float64).
     extrinsics = np.linalg.inv(np.asarray(T_G_camera, dtype=np.float64))
     touched = []
-    for depth, K, E in zip(depths, intrinsics, extrinsics, strict=True):
-        depth = np.ascontiguousarray(depth, dtype=np.float32)
-        K = np.ascontiguousarray(K, dtype=np.float64)
-        blocks = _touched_blocks(depth, K, E, limits)
+    for crop, E in zip(crops, extrinsics, strict=True):
+        K = np.ascontiguousarray(crop.intrinsics.matrix(), dtype=np.float64)
+        # The touching pixels (every 4th of every 4th row, x < 4 (W // 4)) among those kept;
+        # the others hold 0, which touches nothing.
+        h, w = crop.intrinsics.height, crop.intrinsics.width
+        rows, cols = crop.rows, crop.cols
+        on = ((rows % TOUCH_STRIDE == 0) & (cols % TOUCH_STRIDE == 0)
+              & (rows < TOUCH_STRIDE * (h // TOUCH_STRIDE))
+              & (cols < TOUCH_STRIDE * (w // TOUCH_STRIDE)))  # fmt: skip
+        values = np.ascontiguousarray(crop.values_m[on], dtype=np.float32)
+        blocks = _touched_blocks(cols[on], rows[on], values, K, E, limits)
         if blocks.shape[0]:
-            touched.append((depth, K, E, blocks))
+            touched.append((crop, K, E, blocks))
     if not touched:
         return None
     every = np.concatenate([b for *_, b in touched])
@@ -95,8 +101,9 @@ def integrate_depth(
         ids.append(frame_ids)
     tsdf = np.zeros((n_blocks, R, R, R), dtype=np.float32)
     weight = np.zeros((n_blocks, R, R, R), dtype=np.float32)
-    for (depth, K, E, _), frame_ids in zip(touched, ids, strict=True):
-        _integrate_frame(frame_ids, keys, tsdf, weight, depth, K, E, limits)
+    for (crop, K, E, _), frame_ids in zip(touched, ids, strict=True):
+        # One image at a time, dropped after its integration.
+        _integrate_frame(frame_ids, keys, tsdf, weight, crop.depth_m, K, E, limits)
     return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
 
 
@@ -114,12 +121,12 @@ def _camera_pose(E: np.ndarray) -> np.ndarray:
 
 
 @compiled_ieee
-def _touched_blocks(depth: np.ndarray, K: np.ndarray, E: np.ndarray, limits: np.ndarray
-                    ) -> np.ndarray:  # fmt: skip
-    """(T, 3) int32: the frame's blocks, each once, in the order first touched."""
+def _touched_blocks(xs: np.ndarray, ys: np.ndarray, ds: np.ndarray, K: np.ndarray,
+                    E: np.ndarray, limits: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(T, 3) int32: the blocks the pixels (xs, ys) of depths ds touch, each once, in the
+    order first touched."""
     f32 = np.float32
     voxel, trunc, depth_max = limits[0], limits[1], limits[2]
-    H, W = depth.shape
     P = _camera_pose(E)
     p = np.empty((3, 4), dtype=np.float32)
     for i in range(3):
@@ -128,32 +135,29 @@ def _touched_blocks(depth: np.ndarray, K: np.ndarray, E: np.ndarray, limits: np.
     fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
     block_size = voxel * f32(R)
     zero, one, steps = f32(0.0), f32(1.0), f32(TOUCH_SAMPLES - 1)
-    samples = np.empty(((H // TOUCH_STRIDE) * (W // TOUCH_STRIDE) * TOUCH_SAMPLES, 3), np.int32)
+    samples = np.empty((ds.shape[0] * TOUCH_SAMPLES, 3), np.int32)
     n = 0
-    for j in range(H // TOUCH_STRIDE):
-        y = j * TOUCH_STRIDE
-        for i in range(W // TOUCH_STRIDE):
-            x = i * TOUCH_STRIDE
-            d = depth[y, x]
-            if not (d > zero and d < depth_max):
-                continue
-            # The ray through the pixel's point at unit depth, in the fusion frame.
-            xc = ((f32(x) - cx) * one) / fx
-            yc = ((f32(y) - cy) * one) / fy
-            dx = (((xc * p[0, 0] + yc * p[0, 1]) + one * p[0, 2]) + p[0, 3]) - p[0, 3]
-            dy = (((xc * p[1, 0] + yc * p[1, 1]) + one * p[1, 2]) + p[1, 3]) - p[1, 3]
-            dz = (((xc * p[2, 0] + yc * p[2, 1]) + one * p[2, 2]) + p[2, 3]) - p[2, 3]
-            nearest, farthest = d - trunc, d + trunc
-            t_min = zero if nearest < zero else nearest
-            t_max = depth_max if depth_max < farthest else farthest
-            t_step = (t_max - t_min) / steps
-            t = t_min
-            for _ in range(TOUCH_SAMPLES):
-                samples[n, 0] = np.int32(np.floor((p[0, 3] + t * dx) / block_size))
-                samples[n, 1] = np.int32(np.floor((p[1, 3] + t * dy) / block_size))
-                samples[n, 2] = np.int32(np.floor((p[2, 3] + t * dz) / block_size))
-                n += 1
-                t += t_step
+    for k in range(ds.shape[0]):
+        d = ds[k]
+        if not (d > zero and d < depth_max):
+            continue
+        # The ray through the pixel's point at unit depth, in the fusion frame.
+        xc = ((f32(xs[k]) - cx) * one) / fx
+        yc = ((f32(ys[k]) - cy) * one) / fy
+        dx = (((xc * p[0, 0] + yc * p[0, 1]) + one * p[0, 2]) + p[0, 3]) - p[0, 3]
+        dy = (((xc * p[1, 0] + yc * p[1, 1]) + one * p[1, 2]) + p[1, 3]) - p[1, 3]
+        dz = (((xc * p[2, 0] + yc * p[2, 1]) + one * p[2, 2]) + p[2, 3]) - p[2, 3]
+        nearest, farthest = d - trunc, d + trunc
+        t_min = zero if nearest < zero else nearest
+        t_max = depth_max if depth_max < farthest else farthest
+        t_step = (t_max - t_min) / steps
+        t = t_min
+        for _ in range(TOUCH_SAMPLES):
+            samples[n, 0] = np.int32(np.floor((p[0, 3] + t * dx) / block_size))
+            samples[n, 1] = np.int32(np.floor((p[1, 3] + t * dy) / block_size))
+            samples[n, 2] = np.int32(np.floor((p[2, 3] + t * dz) / block_size))
+            n += 1
+            t += t_step
     if n == 0:
         return samples[:0].copy()
     table, low = _block_table(samples[:n])

@@ -1,11 +1,9 @@
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
 from service.errors import EmptyRegion
 from service.pipeline.flow import Preprocessing, fuse_capture
-from service.pipeline.segment import Region
+from service.pipeline.segment import Crop, Region
 from tests.conftest import sphere_capture
 
 CENTRE = np.array([0.12, 0.0, -0.4])
@@ -149,7 +147,7 @@ def test_the_compiled_tsdf_matches_open3d_on_awkward_depth():
         depth.flat[rng.choice(valid, 200)] += rng.normal(0, 0.01, 200).astype(np.float32)
         if i == 3:
             depth[:] = 0  # touches nothing: open3d refuses the frame, both skip it
-        awkward.append(replace(crop, depth_m=depth))
+        awkward.append(Crop.of_image(depth, crop.intrinsics, crop.origin_m))
     jitter = poses.copy()
     jitter[:, :3, 3] += rng.normal(0, 0.003, (len(poses), 3))
     ours = integrate_crops(awkward, jitter, config)

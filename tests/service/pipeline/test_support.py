@@ -141,7 +141,7 @@ def test_the_pooled_points_are_the_draw_from_every_crop_moved_to_the_world(max_p
     crops = []
     for n in (120, 0, 333, 7):
         points = rng.normal(0.0, 0.3, (n, 3)).astype(np.float32)
-        crops.append(Crop(np.zeros((2, 2), np.float32), Intrinsics(1.0, 1.0, 1.0, 1.0, 2, 2), n,
+        crops.append(Crop(np.zeros(n, np.float32), Intrinsics(1.0, 1.0, 1.0, 1.0, 2, 2), n,
                           np.zeros(n, np.int64), np.zeros(n, np.int64), points,
                           rng.normal(0.0, 1.0, 3)))  # fmt: skip
     s = SupportSettings(max_points=max_points, seed=3)
