@@ -23,8 +23,8 @@ class Settings(BaseSettings):
     # One request runs the pipeline at a time: it already keeps both cores busy (segmentation
     # and ONNX Runtime on two threads each), so a second beside it added no throughput (4
     # clients: 6.17 answered captures/s with one slot, 6.18 with two, one run after the
-    # other) and held a second request's buffers (RSS peak 602 against 688 MiB;
-    # reports/soak_4clients.json).
+    # other) and held a second request's buffers (RSS peak 602 against 688 MiB; the README's
+    # throughput row).
     max_concurrent_requests: int = 1
     # Requests beyond the running ones wait here (at most this many, each at most this long)
     # before 503 overloaded: a burst of a few robots is absorbed, a flood is refused at once.
