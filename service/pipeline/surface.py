@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from service.pipeline.compiled import compiled_ieee
-from service.pipeline.tsdf import BLOCK_RESOLUTION, Tsdf, _block_table
+from service.pipeline.tsdf import BLOCK_RESOLUTION, Tsdf, block_table
 
 R = BLOCK_RESOLUTION
 
@@ -45,7 +45,7 @@ def _zero_crossings(
     weight (B, R, R, R) float32 [block, z, y, x]. (M, 3) float32 in metres."""
     n = keys.shape[0]
     blocks = keys.astype(np.int64)
-    table, low = _block_table(keys)
+    table, low = block_table(keys)
     for j in range(n):
         table[blocks[j, 0] - low[0], blocks[j, 1] - low[1], blocks[j, 2] - low[2]] = j
     # 1. Kept cubes, by their lowest corner: every corner weighted above the threshold, so in

@@ -93,7 +93,7 @@ def integrate_depth(
     if not touched:
         return None
     every = np.concatenate([b for *_, b in touched])
-    table, low = _block_table(every)
+    table, low = block_table(every)
     keys = np.empty_like(every)
     ids, n_blocks = [], 0
     for *_, blocks in touched:
@@ -160,7 +160,7 @@ def _touched_blocks(xs: np.ndarray, ys: np.ndarray, ds: np.ndarray, K: np.ndarra
             t += t_step
     if n == 0:
         return samples[:0].copy()
-    table, low = _block_table(samples[:n])
+    table, low = block_table(samples[:n])
     unique = np.empty((n, 3), dtype=np.int32)
     m = 0
     for k in range(n):
@@ -173,9 +173,10 @@ def _touched_blocks(xs: np.ndarray, ys: np.ndarray, ds: np.ndarray, K: np.ndarra
 
 
 @compiled_ieee
-def _block_table(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def block_table(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A dense table over the blocks' bounding box, one block wider on every side, all -1,
-    and the box's lowest corner."""
+    and the box's lowest corner: the block lookup of the touch, the integration and
+    `surface.surface_points`."""
     low = blocks[0].astype(np.int64)
     high = blocks[0].astype(np.int64)
     for j in range(blocks.shape[0]):
