@@ -10,10 +10,13 @@ fused cloud at serving time are described alike (FPFH depends on point density).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 import open3d as o3d
+
+from service.pipeline.fpfh import fpfh_histograms
 
 DESCRIPTOR_POINTS = 2048
 SIZE_BANDS = 8
@@ -76,12 +79,18 @@ def size_descriptor(points_m: np.ndarray) -> np.ndarray:
     return np.array([hi - lo, -lo, *horizontal, *principal, *bands], dtype=np.float32)
 
 
-def fpfh_descriptor(points_m: np.ndarray, settings: FpfhSettings = FpfhSettings()) -> np.ndarray:
+def fpfh_descriptor(
+    points_m: np.ndarray,
+    settings: FpfhSettings = FpfhSettings(),
+    map_parts: Callable[..., Iterable[None]] = map,
+) -> np.ndarray:
     """Mean and standard deviation over points of the 33-bin FPFH histograms.
 
     Parameters
     ----------
     points_m : (M, 3) float, metres, gravity-aligned gripper frame.
+    map_parts : how `fpfh.fpfh_histograms` runs its halves (`map` in turn, a pool's side by
+        side); the same bits either way.
 
     Returns
     -------
@@ -100,24 +109,30 @@ def fpfh_descriptor(points_m: np.ndarray, settings: FpfhSettings = FpfhSettings(
     outward = np.asarray(cloud.points) * np.array([1.0, 1.0, 0.0])
     flip = np.einsum("ij,ij->i", normals, outward) < 0
     normals[flip] *= -1.0
-    cloud.normals = o3d.utility.Vector3dVector(normals)
-    fpfh = o3d.pipelines.registration.compute_fpfh_feature(
-        cloud,
-        o3d.geometry.KDTreeSearchParamHybrid(
-            radius=settings.feature_radius_m, max_nn=2 * settings.max_neighbours
-        ),
+    # open3d's compute_fpfh_feature with a hybrid search, bit for bit, compiled (fpfh.py)
+    histograms = fpfh_histograms(  # (points, 33), each 11-bin third sums to 200
+        np.asarray(cloud.points),
+        normals,
+        settings.feature_radius_m,
+        2 * settings.max_neighbours,
+        map_parts,
     )
-    histograms = np.asarray(fpfh.data).T  # (points, 33), each histogram sums to 300
     return np.concatenate([histograms.mean(0), histograms.std(0)]).astype(np.float32)
 
 
-def describe(points_m: np.ndarray, names: tuple[str, ...], seed: int = 0) -> np.ndarray:
+def describe(
+    points_m: np.ndarray,
+    names: tuple[str, ...],
+    seed: int = 0,
+    map_parts: Callable[..., Iterable[None]] = map,
+) -> np.ndarray:
     """The named descriptors of a fused cloud, concatenated in the order given.
 
     Parameters
     ----------
     points_m : (M, 3) float, metres, gravity-aligned gripper frame.
     names : a sequence of `DESCRIPTORS`.
+    map_parts : passed to `fpfh_descriptor`.
 
     Returns
     -------
@@ -129,5 +144,8 @@ def describe(points_m: np.ndarray, names: tuple[str, ...], seed: int = 0) -> np.
     if not names:
         return np.zeros(0, dtype=np.float32)
     subset = descriptor_points(points_m, seed)
-    parts = {"size": size_descriptor, "fpfh": fpfh_descriptor}
+    parts: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+        "size": size_descriptor,
+        "fpfh": lambda p: fpfh_descriptor(p, map_parts=map_parts),
+    }
     return np.concatenate([parts[n](subset) for n in names]).astype(np.float32)

@@ -47,9 +47,9 @@ _POOL_LOCK = threading.Lock()
 
 
 def _segment_pool() -> ThreadPoolExecutor:
-    """The threads that segment a request's frames side by side and make the encoder's draws
-    side by side. Callers wait on what they submit, so nothing running on these threads may
-    submit to them."""
+    """The threads that segment a request's frames side by side, make the encoder's draws side
+    by side and compute the two halves of the FPFH passes. Callers wait on what they submit,
+    so nothing running on these threads may submit to them."""
     with _POOL_LOCK:
         if not _POOL:
             _POOL.append(ThreadPoolExecutor(SEGMENT_THREADS, thread_name_prefix="segment"))
@@ -388,12 +388,13 @@ def cloud_feature(
     feature = encoder_feature(points, encoder, preprocessing, timings)
     if not preprocessing.descriptors:
         return feature
-    # In turn, not side by side: the encoder (ONNX Runtime) and the descriptors (open3d) each
-    # take both cores, and open3d holds the GIL from start to end; beside each other both ran
-    # slower (the draws, the encoder and the descriptors of a scene: 55-57 ms in turn, 60-65
-    # ms side by side, measured).
+    # In turn, not side by side: the encoder (ONNX Runtime) and the descriptors each take both
+    # cores; beside each other both ran slower (the draws, the encoder and the descriptors of a
+    # scene: 55-57 ms in turn, 60-65 ms side by side, measured with open3d's FPFH).
     t = time.perf_counter()
-    extra = describe(points, preprocessing.descriptors, preprocessing.sampling_seed)
+    extra = describe(
+        points, preprocessing.descriptors, preprocessing.sampling_seed, _segment_pool().map
+    )
     timings.stage("describe", t)
     return np.concatenate([feature, extra])
 
