@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from sklearn.preprocessing import StandardScaler
 
 
 class NoveltyTemperature:
@@ -47,7 +48,15 @@ class NoveltyTemperature:
         return self._distance(self._standardised(x))
 
     def _standardised(self, x: np.ndarray) -> np.ndarray:
-        return self.model[:-1].transform(np.asarray(x, dtype=np.float64))
+        x = np.asarray(x, dtype=np.float64)
+        steps = self.model[:-1]
+        scaler = steps[0] if len(steps) == 1 else None
+        if (isinstance(scaler, StandardScaler) and scaler.with_mean and scaler.with_std
+                and x.ndim == 2 and np.isfinite(x).all()):  # fmt: skip
+            # StandardScaler.transform's own arithmetic (x -= mean_, then x /= scale_) without
+            # its input checks: 5 against 180 us of the 0.66 ms a capture's answer took.
+            return (x - scaler.mean_) / scaler.scale_
+        return steps.transform(x)
 
     def _distance(self, z: np.ndarray) -> np.ndarray:
         u = (z - self.location) @ self.whitening

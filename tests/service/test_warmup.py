@@ -13,16 +13,18 @@ from tests.conftest import REPO
 _KINDS = """
 import json
 from service.bundle import load_bundle
-from service.pipeline import segment, surface
+from service.pipeline import fpfh, segment, surface
 from service.settings import DEFAULT_BUNDLE
 from service.warmup import warm_up
 warm_up(load_bundle(DEFAULT_BUNDLE, threads=1))
 kinds = {(str(s[0].dtype), s[0].mutable) for s in segment._region_pixels.signatures}
-print(json.dumps({"segment": sorted(kinds), "surface": len(surface._zero_crossings.signatures)}))
+fpfh_kernels = [fpfh._grid, fpfh._neighbours, fpfh._spfh, fpfh._fpfh]
+print(json.dumps({"segment": sorted(kinds), "surface": len(surface._zero_crossings.signatures),
+                  "fpfh": [len(k.signatures) for k in fpfh_kernels]}))
 """
 
 
-def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_and_the_surface_pass():
+def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_surface_and_fpfh():
     # A request's stack is a read-only view of its body, a session's frames are writable; both
     # come as millimetres or metres. Each kind is its own compiled specialisation, about a
     # second of the first request that brings it.
@@ -33,3 +35,5 @@ def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_and_the
     assert kinds >= {("uint16", True), ("uint16", False), ("float32", True), ("float32", False)}
     # The surface extraction meets one kind of grid: compiled (or loaded) at start-up too.
     assert compiled["surface"] == 1
+    # So are the default bundle's FPFH descriptor's passes.
+    assert compiled["fpfh"] == [1, 1, 1, 1]

@@ -132,3 +132,17 @@ def test_the_held_out_fits_give_the_same_numbers_side_by_side_as_one_at_a_time()
     for a, b in zip(alone, together, strict=True):
         np.testing.assert_array_equal(a, b)
     assert len(alone[0]) == len(y)  # every row held out once by the item folds
+
+
+def test_the_standardisation_is_the_scaler_s_own_bits_and_keeps_its_checks():
+    x, y, items, _ = _training()
+    model = fit_novelty(lambda: make_model("logreg", 0.01), x, y, item_splits(items))
+    rows = np.random.default_rng(5).normal(0.0, 3.0, (33, x.shape[1])).astype(np.float32)
+    for batch in (rows[:1], rows):
+        expected = model.model[:-1].transform(batch.astype(np.float64))
+        assert np.array_equal(model._standardised(batch), expected)
+    # A non-finite feature goes through the scaler's own checks: infinity is refused as before.
+    broken = rows[:2].copy()
+    broken[0, 3] = np.inf
+    with pytest.raises(ValueError, match="infinity"):
+        model.predict_proba(broken)
