@@ -88,7 +88,9 @@ def _tensor(spec: dict[str, Any], blob: memoryview, at: int) -> tuple[np.ndarray
     return arr.reshape(shape), at
 
 
-def parse_request(body: bytes, header_length: str | None) -> tuple[dict[str, Any], dict]:
+def parse_request(
+    body: bytes | bytearray, header_length: str | None
+) -> tuple[dict[str, Any], dict]:
     """The request's JSON header and its input tensors by name."""
     try:
         n = len(body) if header_length is None else int(header_length)

@@ -96,9 +96,10 @@ class BodyLimitMiddleware:
             nonlocal received, body_done
             if body_done:  # e.g. a later wait for http.disconnect: no deadline on that
                 return await receive()
-            left = deadline - asyncio.get_running_loop().time()
             try:
-                message = await asyncio.wait_for(receive(), timeout=max(left, 0.0))
+                # a deadline on the running task, not wait_for's new task for every chunk
+                async with asyncio.timeout_at(deadline):
+                    message = await receive()
             except TimeoutError:
                 raise RequestTimeout(
                     f"the body did not arrive within {self.body_timeout_s:g} s."

@@ -11,6 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
 from service.api import inference_protocol as oip
+from service.api.body import read_body
 from service.api.decode import (
     DepthPart,
     capture_from_wire,
@@ -187,12 +188,14 @@ async def infer(
 ) -> Response:
     """Classify one capture sent as tensors (JSON, or the binary tensor data extension)."""
     oip.check_model(bundle, name, version)
-    body = await request.body()
+    body = await read_body(request)
     header_length = request.headers.get(oip.HEADER_LENGTH)
     return await run_in_threadpool(_infer, request, bundle, body, header_length)
 
 
-def _infer(request: Request, bundle: Bundle, body: bytes, header_length: str | None) -> Response:
+def _infer(
+    request: Request, bundle: Bundle, body: bytearray, header_length: str | None
+) -> Response:
     t0 = time.perf_counter()
     timings = Timings()
     head, tensors = oip.parse_request(body, header_length)
