@@ -142,8 +142,7 @@ def _region_pixels(
     t: np.ndarray,
     bounds: np.ndarray,
     planes: np.ndarray,
-    masked: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Row by row over the crop `depth[v0:v1, u0:u1]` (box: int64 u0, v0, u1, v1): its pixels
     inside the region and off every plane, in row-major order. All arithmetic is float32, one
     pixel at a time in the order numpy's whole-array expressions take
@@ -157,9 +156,10 @@ def _region_pixels(
     bounds : float32 (z_near, z_far, radius^2, top, -bottom, gripper ball radius^2).
     planes : (P, 6) float32, `PlaneCut`'s rows.
 
-    Writes the kept pixels' depths into `masked` ((v1 - v0, u1 - u0) float32 zeros); returns
-    rows, cols (K,) int64 in the crop, points (K, 3) float32 about the gripper, and how many
-    pixels were in the region before the cut.
+    Returns the kept pixels' depths (K,) float32 metres, their rows, cols (K,) int64 in the
+    crop, points (K, 3) float32 about the gripper, and how many pixels were in the region
+    before the cut. (The depths come out as a list rather than written into a crop image and
+    gathered again: the gather alone took 0.3 ms a frame, holding the GIL.)
     """
     z_near, z_far, radius2, top, bottom, ball2 = bounds
     u0, v0, u1, v1 = box
@@ -168,6 +168,7 @@ def _region_pixels(
     rows = np.empty(h * w, np.int64)
     cols = np.empty(h * w, np.int64)
     points = np.empty((h * w, 3), np.float32)
+    values = np.empty(h * w, np.float32)
     inside = np.empty(w, np.uint8)
     r00, r10, r20 = R[0, 0], R[1, 0], R[2, 0]
     t0, t1, t2 = t[0], t[1], t[2]
@@ -217,9 +218,9 @@ def _region_pixels(
                 points[n, 0] = dx
                 points[n, 1] = dy
                 points[n, 2] = dz
-                masked[v, u] = z
+                values[n] = z
                 n += 1
-    return rows[:n].copy(), cols[:n].copy(), points[:n].copy(), n_region
+    return values[:n].copy(), rows[:n].copy(), cols[:n].copy(), points[:n].copy(), n_region
 
 
 def segment_frame(
@@ -279,14 +280,13 @@ def segment_frame_tested(
     bounds = np.array([z_near, z_far, region.radius_m**2, region.top_m, -region.bottom_m,
                        region.gripper_ball_radius_m**2], dtype=f32)  # fmt: skip
     planes = NO_PLANES if cut is None else cut(p_gripper.astype(np.float64))
-    masked = np.zeros((v1 - v0, u1 - u0), dtype=f32)
     if depth_m.dtype == np.uint16:  # millimetres, converted in the box only
         frame, scale = np.ascontiguousarray(depth_m), MM_TO_M
     else:
         frame, scale = np.ascontiguousarray(depth_m, dtype=f32), f32(1.0)
-    rows, cols, points, n_region = _region_pixels(
+    values, rows, cols, points, n_region = _region_pixels(
         frame, scale, np.array([u0, v0, u1, v1], dtype=np.int64), ray_x, ray_y, R, t, bounds,
-        planes, masked,
+        planes,
     )  # fmt: skip
     if rows.size == 0:
         return None, n_region > 0
@@ -299,7 +299,7 @@ def segment_frame_tested(
         height=v1 - v0,
     )
     crop_out = Crop(
-        values_m=masked[rows, cols],
+        values_m=values,
         intrinsics=crop_intr,
         n_valid=int(rows.size),
         rows=rows,

@@ -27,7 +27,7 @@ def test_fusion_features_and_probabilities_are_bit_identical_across_runs_and_thr
     assert answers[0] == answers[1]
 
 
-def _numpy_region_pixels(depth, scale, box, ray_x, ray_y, R, t, bounds, planes, masked):
+def _numpy_region_pixels(depth, scale, box, ray_x, ray_y, R, t, bounds, planes):
     """The region test and the planes' cut as numpy's whole-array expressions (the form
     segmentation had before it was compiled): the reference the compiled pass must match bit
     for bit. Millimetres are converted as `Capture.frame_m` converts them."""
@@ -47,8 +47,7 @@ def _numpy_region_pixels(depth, scale, box, ray_x, ray_y, R, t, bounds, planes, 
         keep &= (np.abs(height) if horizontal else height) > band
     rows, cols = np.nonzero(keep)
     points = np.stack([dx[rows, cols], dy[rows, cols], dz[rows, cols]], axis=1)
-    masked[...] = np.where(keep, crop, np.float32(0))
-    return rows, cols, points, n_region
+    return crop[rows, cols], rows, cols, points, n_region
 
 
 @pytest.mark.parametrize("source", ["sample", "scene", "scene-mm"])
@@ -72,13 +71,8 @@ def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
     kernel = segment._region_pixels
 
     def both(*args):
-        masked = args[-1]
         compiled = kernel(*args)
-        reference_masked = np.full_like(masked, np.nan)
-        reference = _numpy_region_pixels(*args[:-1], reference_masked)
-        calls.append(
-            (args[-2].shape[0], (*compiled, masked.copy()), (*reference, reference_masked))
-        )
+        calls.append((args[-1].shape[0], compiled, _numpy_region_pixels(*args)))
         return compiled
 
     monkeypatch.setattr(segment, "_region_pixels", both)
@@ -92,6 +86,6 @@ def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
     else:
         assert len(calls) == capture.n_frames
     for _, compiled, reference in calls:
-        assert compiled[0].size > 1000 and compiled[3] >= compiled[0].size
+        assert compiled[0].size > 1000 and compiled[4] >= compiled[0].size
         for a, b in zip(compiled, reference, strict=True):
             assert np.asarray(a).dtype == np.asarray(b).dtype and np.array_equal(a, b)
