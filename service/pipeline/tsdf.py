@@ -79,15 +79,8 @@ def integrate_depth(
     touched = []
     for crop, E in zip(crops, extrinsics, strict=True):
         K = np.ascontiguousarray(crop.intrinsics.matrix(), dtype=np.float64)
-        # The touching pixels (every 4th of every 4th row, x < 4 (W // 4)) among those kept;
-        # the others hold 0, which touches nothing.
         h, w = crop.intrinsics.height, crop.intrinsics.width
-        rows, cols = crop.rows, crop.cols
-        on = ((rows % TOUCH_STRIDE == 0) & (cols % TOUCH_STRIDE == 0)
-              & (rows < TOUCH_STRIDE * (h // TOUCH_STRIDE))
-              & (cols < TOUCH_STRIDE * (w // TOUCH_STRIDE)))  # fmt: skip
-        values = np.ascontiguousarray(crop.values_m[on], dtype=np.float32)
-        blocks = _touched_blocks(cols[on], rows[on], values, K, E, limits)
+        blocks = _touched_blocks(crop.rows, crop.cols, crop.values_m, h, w, K, E, limits)
         if blocks.shape[0]:
             touched.append((crop, K, E, blocks))
     if not touched:
@@ -101,9 +94,15 @@ def integrate_depth(
         ids.append(frame_ids)
     tsdf = np.zeros((n_blocks, R, R, R), dtype=np.float32)
     weight = np.zeros((n_blocks, R, R, R), dtype=np.float32)
+    # One image buffer for every frame's crop image (`Crop.depth_m`'s pixels), cleared after
+    # each: a fresh zeroed image a frame and numpy's scatter into it took 2.6 of the 21 ms of
+    # a 36-view scene's integration.
+    image = np.zeros(max(c.intrinsics.height * c.intrinsics.width for c, *_ in touched),
+                     dtype=np.float32)  # fmt: skip
     for (crop, K, E, _), frame_ids in zip(touched, ids, strict=True):
-        # One image at a time, dropped after its integration.
-        _integrate_frame(frame_ids, keys, tsdf, weight, crop.depth_m, K, E, limits)
+        h, w = crop.intrinsics.height, crop.intrinsics.width
+        _integrate_frame(frame_ids, keys, tsdf, weight, crop.rows, crop.cols, crop.values_m,
+                         h, w, image, K, E, limits)  # fmt: skip
     return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
 
 
@@ -121,10 +120,12 @@ def _camera_pose(E: np.ndarray) -> np.ndarray:
 
 
 @compiled_ieee
-def _touched_blocks(xs: np.ndarray, ys: np.ndarray, ds: np.ndarray, K: np.ndarray,
-                    E: np.ndarray, limits: np.ndarray) -> np.ndarray:  # fmt: skip
-    """(T, 3) int32: the blocks the pixels (xs, ys) of depths ds touch, each once, in the
-    order first touched."""
+def _touched_blocks(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, h: int, w: int,
+                    K: np.ndarray, E: np.ndarray, limits: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(T, 3) int32: the blocks that the touching pixels among a (h, w) crop's kept ones
+    (rows, cols, depths values) touch, each once, in the order first touched. The touching
+    pixels are every 4th of every 4th row, x < 4 (w // 4) and y < 4 (h // 4); the others of
+    the crop image hold 0, which touches nothing."""
     f32 = np.float32
     voxel, trunc, depth_max = limits[0], limits[1], limits[2]
     P = _camera_pose(E)
@@ -135,15 +136,26 @@ def _touched_blocks(xs: np.ndarray, ys: np.ndarray, ds: np.ndarray, K: np.ndarra
     fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
     block_size = voxel * f32(R)
     zero, one, steps = f32(0.0), f32(1.0), f32(TOUCH_SAMPLES - 1)
-    samples = np.empty((ds.shape[0] * TOUCH_SAMPLES, 3), np.int32)
+    row_end = TOUCH_STRIDE * (h // TOUCH_STRIDE)
+    col_end = TOUCH_STRIDE * (w // TOUCH_STRIDE)
+    touching = np.zeros(values.shape[0], dtype=np.bool_)
+    for k in range(values.shape[0]):
+        y, x = rows[k], cols[k]
+        touching[k] = (
+            y % TOUCH_STRIDE == 0 and x % TOUCH_STRIDE == 0 and y < row_end and x < col_end
+        )
+    samples = np.empty((int(touching.sum()) * TOUCH_SAMPLES, 3), np.int32)
     n = 0
-    for k in range(ds.shape[0]):
-        d = ds[k]
+    for k in range(values.shape[0]):
+        if not touching[k]:
+            continue
+        y, x = rows[k], cols[k]
+        d = values[k]
         if not (d > zero and d < depth_max):
             continue
         # The ray through the pixel's point at unit depth, in the fusion frame.
-        xc = ((f32(xs[k]) - cx) * one) / fx
-        yc = ((f32(ys[k]) - cy) * one) / fy
+        xc = ((f32(x) - cx) * one) / fx
+        yc = ((f32(y) - cy) * one) / fy
         dx = (((xc * p[0, 0] + yc * p[0, 1]) + one * p[0, 2]) + p[0, 3]) - p[0, 3]
         dy = (((xc * p[1, 0] + yc * p[1, 1]) + one * p[1, 2]) + p[1, 3]) - p[1, 3]
         dz = (((xc * p[2, 0] + yc * p[2, 1]) + one * p[2, 2]) + p[2, 3]) - p[2, 3]
@@ -214,12 +226,19 @@ def _integrate_frame(
     keys: np.ndarray,
     tsdf: np.ndarray,
     weight: np.ndarray,
-    depth: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    values: np.ndarray,
+    H: int,
+    W: int,
+    image: np.ndarray,
     K: np.ndarray,
     E: np.ndarray,
     limits: np.ndarray,
 ) -> None:
-    """Every voxel of the frame's blocks `ids`, updated in place.
+    """Every voxel of the frame's blocks `ids`, updated in place, from the (H, W) crop image of
+    the kept pixels (rows, cols, depths values; 0 elsewhere), written into the zeroed buffer
+    `image` and cleared again after.
 
     Per z layer of a block, three loops over its 64 voxels, so that the compiler vectorises the
     arithmetic (loops of 8 it does not): project and test the image bounds; read the depth; test
@@ -231,10 +250,11 @@ def _integrate_frame(
         for j in range(4):
             e[i, j] = f32(E[i, j])
     fx, fy, cx, cy = f32(K[0, 0]), f32(K[1, 1]), f32(K[0, 2]), f32(K[1, 2])
-    H, W = depth.shape
     width = np.int32(W)
     last_row, last_col = f32(H) - f32(1.0), f32(W) - f32(1.0)
-    pixels = depth.reshape(H * W)
+    pixels = image[: H * W]
+    for k in range(values.shape[0]):
+        pixels[rows[k] * W + cols[k]] = values[k]
     tsdf_flat = tsdf.reshape(tsdf.size)
     weight_flat = weight.reshape(weight.size)
     axis = np.empty((3, 3, R), dtype=np.float32)  # [camera row, voxel axis, index]
@@ -244,6 +264,8 @@ def _integrate_frame(
         _integrate_block(ids[k], keys, tsdf_flat, weight_flat, pixels, width, e, fx, fy, cx,
                          cy, voxel, trunc, depth_max, last_row, last_col, axis, scratch,
                          at)  # fmt: skip
+    for k in range(values.shape[0]):
+        pixels[rows[k] * W + cols[k]] = 0.0
 
 
 @compiled_ieee
