@@ -15,15 +15,10 @@ FEATURE_DIM = 512
 class OnnxEncoder:
     """Maps normalised clouds and their neighbour indices to 512-D global features."""
 
-    def __init__(self, path: Path, threads: int = 2, memory_arena: bool = False) -> None:
+    def __init__(self, path: Path, threads: int = 2) -> None:
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
-        # Without ONNX Runtime's CPU memory arena a run's buffers go back to the allocator when
-        # it ends instead of staying reserved at their peak: the process held 21 MiB less after
-        # ten runs of four draws (134 against 155), as fast (15.4-16.2 against 15.6-16.6 ms
-        # interleaved), the same bits (tested).
-        options.enable_cpu_mem_arena = memory_arena
         # ONNX Runtime's threads spin for a while after each run by default, waiting for the
         # next; on 2 cores that took a core from whatever the request does next (the
         # descriptors, the segmentation of a request beside it). They sleep instead; the

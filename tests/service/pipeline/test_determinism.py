@@ -10,7 +10,6 @@ import pytest
 from model_export.sensor.upload import read_wire
 from service.bundle import load_bundle
 from service.pipeline.capture import depth_mm_to_m
-from service.pipeline.encoder import OnnxEncoder
 from service.pipeline.flow import classify_cloud, cloud_feature, fuse_capture
 from service.settings import DEFAULT_BUNDLE
 from tests.conftest import SAMPLE_CAPTURE
@@ -26,9 +25,6 @@ def test_fusion_features_and_probabilities_are_bit_identical_across_runs_and_thr
     assert all(np.array_equal(features[0], f) for f in features[1:])
     answers = [classify_cloud(clouds[0], b.encoder, b.classifier, prep) for b in (one, two)]
     assert answers[0] == answers[1]
-    # ONNX Runtime's memory arena (off in the service) changes where its buffers live, not bits.
-    arena = OnnxEncoder(DEFAULT_BUNDLE / "encoder.onnx", threads=2, memory_arena=True)
-    assert np.array_equal(cloud_feature(clouds[0], arena, prep), features[0])
 
 
 def _numpy_region_pixels(depth, scale, box, ray_x, ray_y, R, t, bounds, planes):
