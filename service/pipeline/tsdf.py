@@ -80,9 +80,10 @@ def integrate_depth(
     for crop, E in zip(crops, extrinsics, strict=True):
         K = np.ascontiguousarray(crop.intrinsics.matrix(), dtype=np.float64)
         h, w = crop.intrinsics.height, crop.intrinsics.width
-        blocks = _touched_blocks(crop.rows, crop.cols, crop.values_m, h, w, K, E, limits)
+        values = np.ascontiguousarray(crop.values_m, dtype=np.float32)  # the image's dtype
+        blocks = _touched_blocks(crop.rows, crop.cols, values, h, w, K, E, limits)
         if blocks.shape[0]:
-            touched.append((crop, K, E, blocks))
+            touched.append((crop, values, K, E, blocks))
     if not touched:
         return None
     every = np.concatenate([b for *_, b in touched])
@@ -99,10 +100,10 @@ def integrate_depth(
     # a 36-view scene's integration.
     image = np.zeros(max(c.intrinsics.height * c.intrinsics.width for c, *_ in touched),
                      dtype=np.float32)  # fmt: skip
-    for (crop, K, E, _), frame_ids in zip(touched, ids, strict=True):
+    for (crop, values, K, E, _), frame_ids in zip(touched, ids, strict=True):
         h, w = crop.intrinsics.height, crop.intrinsics.width
-        _integrate_frame(frame_ids, keys, tsdf, weight, crop.rows, crop.cols, crop.values_m,
-                         h, w, image, K, E, limits)  # fmt: skip
+        _integrate_frame(frame_ids, keys, tsdf, weight, crop.rows, crop.cols, values, h, w,
+                         image, K, E, limits)  # fmt: skip
     return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
 
 
