@@ -253,13 +253,18 @@ def held_out_calibration(
     calibration: str,
     items: np.ndarray | None = None,
     workers: int = 1,
+    done: dict[str, dict[str, float]] | None = None,
+    checkpoint: Callable[[str, dict[str, float]], None] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Nested: each group held out, the calibrated recipe fitted on the rest (sigmoids on the
     rest's own groups; the novelty temperature's hold-outs `workers` at a time); accuracy and
-    ECE on the held-out group."""
+    ECE on the held-out group. Groups in `done` are taken as they are; `checkpoint` is told
+    each new group's row as soon as it is scored (a long run resumes from them)."""
     x = features[:, columns(c.descriptors)]
-    out = {}
+    out = dict(done or {})
     for name, g in groups.items():
+        if name in out:
+            continue
         rest = {k: m[~g] for k, m in groups.items() if k != name}
         inner = {k: m for k, m in rest.items() if m.any() and not m.all()}
         model = fit_recipe(x[~g], labels[~g], inner, c, calibration,
@@ -271,7 +276,9 @@ def held_out_calibration(
             "accuracy": round(float((proba.argmax(1) == truth).mean()), 4),
             "ece": round(expected_calibration_error(proba, truth)[0], 4),
         }
-    return out
+        if checkpoint is not None:
+            checkpoint(name, out[name])
+    return {name: out[name] for name in groups}
 
 
 def per_shard(
