@@ -111,8 +111,10 @@ def markdown(r: dict[str, Any]) -> str:
         f"`{r['command'].strip()}` ({r['seconds']:.0f} s on 2 cores in its last part; a stopped "
         "run resumes from its checkpoint). Each design family or rig held out in turn, the "
         f"calibrated {r['what']}.\n\n"
-        "| calibration | groups scored | mean ECE, each group held out | worst group so far | "
-        "mean accuracy |\n|---|---|---|---|---|\n" + "\n".join(rows) + f"\n\n{choice}\n"
+        "| calibration | groups scored | mean ECE, each group held out | "
+        "worst group (of those scored) | mean accuracy |\n|---|---|---|---|---|\n"
+        + "\n".join(rows)
+        + f"\n\n{choice}\n"
     )
 
 
