@@ -1,23 +1,23 @@
 """Fast Point Feature Histograms (Rusu et al. 2009) of an oriented cloud, as open3d computes them.
 
 The same histograms as open3d 0.20's `pipelines.registration.compute_fpfh_feature` with a hybrid
-search (tested bit for bit on fused garment clouds), compiled by numba: 1.6 ms against open3d's
-23 ms on a garment's 1,150 points (one thread against its two; measured by
-`benchmarks/classifier_stage.py`, which times the descriptors). open3d's rule, read from its
-source and written again here:
+search (tested bit for bit), compiled by numba: a scene's descriptor cloud in 10-16 ms of wall
+time and 18-19 ms of CPU on two threads, against open3d's 22-23 and 43
+(`benchmarks/descriptors.py`). open3d's rule, read from its source and written again here:
 
 - neighbours: the `max_nn` nearest points by squared distance ((dx dx + dy dy) + dz dz, the
   query minus the point, float64), of those the ones closer than `radius` (d2 < radius radius),
-  nearest first; the first is taken to be the point itself and skipped;
+  nearest first; the first is taken to be the point itself and skipped. Where two are at
+  exactly the same distance, open3d's k-d tree orders them (and picks the one kept at the
+  max_nn-th place), so those queries are asked of it (`_tree_order`);
 - SPFH of a point: for each neighbour the pair features (alpha, phi, theta) of Rusu's Darboux
   frame, the frame put on the end whose normal makes the smaller angle with the line between
   them, each binned into 11 and counted 100 / (neighbours - 1) times;
 - FPFH: the neighbours' SPFH weighted by 1 / d2 and summed, each 11-bin third scaled to sum to
   100, plus the point's own SPFH.
 
-A point with no neighbour but itself has an all-zero histogram. Points at equal distance from
-a query are taken in index order, where open3d's k-d tree takes them in its own order: only an
-exact tie at the max_nn-th place could give another neighbour set.
+A point with no neighbour but itself has an all-zero histogram. A cloud with a non-finite
+coordinate or normal, or too wide for the grid's cell keys, is handed to open3d whole.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import open3d as o3d
 from service.pipeline.compiled import compiled_ieee
 
 BINS = 11  # per pair feature; a histogram has 3 * BINS
+MAX_CELLS = 2.0**40  # grid cells whose keys stay far inside int64
 
 
 def fpfh_histograms(
@@ -63,6 +64,10 @@ def fpfh_histograms(
     n = len(points)
     if n == 0:
         return np.zeros((0, 3 * BINS))
+    finite = bool(np.isfinite(points).all() and np.isfinite(normals).all())
+    cells = (points.max(axis=0) - points.min(axis=0)) / radius + 2 if finite else None
+    if cells is None or float(np.prod(cells)) > MAX_CELLS:
+        return _open3d_histograms(points, normals, radius, max_nn)
     ijk, dims, order, sorted_keys = _grid(points, float(radius))
     indices = np.zeros((n, max_nn), dtype=np.int64)
     distance2 = np.zeros((n, max_nn))
@@ -82,6 +87,16 @@ def fpfh_histograms(
     run(_spfh, points, normals, indices, counts, spfh)
     run(_fpfh, spfh, indices, distance2, counts, out)
     return out
+
+
+def _open3d_histograms(
+    points: np.ndarray, normals: np.ndarray, radius: float, max_nn: int
+) -> np.ndarray:
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    search = o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn)
+    feature = o3d.pipelines.registration.compute_fpfh_feature(cloud, search)
+    return np.ascontiguousarray(np.asarray(feature.data).T)
 
 
 def _tree_order(

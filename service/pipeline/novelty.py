@@ -52,9 +52,11 @@ class NoveltyTemperature:
         steps = self.model[:-1]
         scaler = steps[0] if len(steps) == 1 else None
         if (isinstance(scaler, StandardScaler) and scaler.with_mean and scaler.with_std
-                and x.ndim == 2 and np.isfinite(x).all()):  # fmt: skip
+                and x.ndim == 2 and x.shape[1] == len(scaler.mean_)
+                and np.isfinite(x).all()):  # fmt: skip
             # StandardScaler.transform's own arithmetic (x -= mean_, then x /= scale_) without
-            # its input checks: 5 against 180 us of the 0.66 ms a capture's answer took.
+            # its input checks, which took 180 of the 660 us of a capture's answer; any input
+            # they would refuse goes to them.
             return (x - scaler.mean_) / scaler.scale_
         return steps.transform(x)
 

@@ -143,3 +143,16 @@ def test_the_descriptor_is_the_one_open3d_gave(fused_sphere):
     reference = _open3d(cloud)
     expected = np.concatenate([reference.mean(0), reference.std(0)]).astype(np.float32)
     assert np.array_equal(fpfh_descriptor(points), expected)
+
+
+def test_a_non_finite_or_very_wide_cloud_is_open3ds_own():
+    sheet = _oriented(_drape(500, 7))
+    points, normals = np.asarray(sheet.points).copy(), np.asarray(sheet.normals).copy()
+    wide = points.copy()
+    wide[0] = [4e6, -4e6, 4e6]  # the grid would need ~1e23 cells
+    for p, n in ((wide, normals), (points, np.where(np.arange(len(points))[:, None] == 3,
+                                                      np.nan, normals))):  # fmt: skip
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+        cloud.normals = o3d.utility.Vector3dVector(n)
+        assert np.array_equal(fpfh_histograms(p, n, RADIUS, MAX_NN), _open3d(cloud),
+                              equal_nan=True)  # fmt: skip
