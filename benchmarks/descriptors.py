@@ -26,34 +26,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import open3d as o3d
 
 from benchmarks.scene_latency import scene_capture
 from model_export.sensor.upload import read_wire
-from service.pipeline.descriptors import FpfhSettings, descriptor_points, fpfh_descriptor
+from service.pipeline.descriptors import (
+    FpfhSettings,
+    descriptor_points,
+    fpfh_descriptor,
+    oriented_points,
+)
 from service.pipeline.flow import Preprocessing, fuse_capture
-from service.pipeline.fpfh import fpfh_histograms
+from service.pipeline.fpfh import fpfh_histograms, open3d_histograms
 
 REPO = Path(__file__).resolve().parent.parent
 SETTINGS = FpfhSettings()
-
-
-def oriented(points: np.ndarray) -> o3d.geometry.PointCloud:
-    """`fpfh_descriptor`'s cloud: downsampled, normals estimated and turned outward."""
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-    cloud = cloud.voxel_down_sample(SETTINGS.voxel_size_m)
-    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(
-        radius=SETTINGS.normal_radius_m, max_nn=SETTINGS.max_neighbours))  # fmt: skip
-    normals = np.asarray(cloud.normals)
-    outward = np.asarray(cloud.points) * np.array([1.0, 1.0, 0.0])
-    normals[np.einsum("ij,ij->i", normals, outward) < 0] *= -1.0
-    cloud.normals = o3d.utility.Vector3dVector(normals)
-    return cloud
-
-
-def open3d_histograms(cloud: o3d.geometry.PointCloud, radius: float, max_nn: int) -> np.ndarray:
-    search = o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn)
-    return np.asarray(o3d.pipelines.registration.compute_fpfh_feature(cloud, search).data).T
 
 
 def timed(run: Callable[[], object]) -> tuple[float, float, object]:
@@ -84,10 +70,9 @@ def main() -> None:
     with ThreadPoolExecutor(2) as pool:
         for name, fused in clouds.items():
             points = descriptor_points(fused)
-            cloud = oriented(points)
-            xyz, normals = np.asarray(cloud.points), np.asarray(cloud.normals)
+            xyz, normals = oriented_points(points, SETTINGS)
             ways: dict[str, Callable[[], Any]] = {
-                "open3d": partial(open3d_histograms, cloud, radius, max_nn),
+                "open3d": partial(open3d_histograms, xyz, normals, radius, max_nn),
                 "compiled, one thread": partial(fpfh_histograms, xyz, normals, radius, max_nn),
                 "compiled, two threads": partial(
                     fpfh_histograms, xyz, normals, radius, max_nn, pool.map

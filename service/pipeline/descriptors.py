@@ -79,12 +79,39 @@ def size_descriptor(points_m: np.ndarray) -> np.ndarray:
     return np.array([hi - lo, -lo, *horizontal, *principal, *bands], dtype=np.float32)
 
 
+def oriented_points(
+    points_m: np.ndarray, settings: FpfhSettings = FpfhSettings()
+) -> tuple[np.ndarray, np.ndarray]:
+    """The points FPFH is computed on and their normals: the cloud downsampled on a voxel grid,
+    normals estimated by open3d and turned away from the wrist axis.
+
+    Returns
+    -------
+    (P, 3) float64 points, metres, and (P, 3) float64 unit normals.
+    """
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m.astype(np.float64)))
+    cloud = cloud.voxel_down_sample(settings.voxel_size_m)
+    cloud.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(
+            radius=settings.normal_radius_m, max_nn=settings.max_neighbours
+        )
+    )
+    # Normals of a hanging garment have no inside; orient them away from the wrist axis so
+    # that the histograms do not depend on the arbitrary sign open3d picks.
+    points, normals = np.asarray(cloud.points), np.asarray(cloud.normals)
+    outward = points * np.array([1.0, 1.0, 0.0])
+    flip = np.einsum("ij,ij->i", normals, outward) < 0
+    normals[flip] *= -1.0
+    return points, normals
+
+
 def fpfh_descriptor(
     points_m: np.ndarray,
     settings: FpfhSettings = FpfhSettings(),
     map_parts: Callable[..., Iterable[None]] = map,
 ) -> np.ndarray:
-    """Mean and standard deviation over points of the 33-bin FPFH histograms.
+    """Mean and standard deviation over points of the 33-bin FPFH histograms of
+    `oriented_points`.
 
     Parameters
     ----------
@@ -96,26 +123,10 @@ def fpfh_descriptor(
     -------
     (66,) float32.
     """
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m.astype(np.float64)))
-    cloud = cloud.voxel_down_sample(settings.voxel_size_m)
-    cloud.estimate_normals(
-        o3d.geometry.KDTreeSearchParamHybrid(
-            radius=settings.normal_radius_m, max_nn=settings.max_neighbours
-        )
-    )
-    # Normals of a hanging garment have no inside; orient them away from the wrist axis so
-    # that the histograms do not depend on the arbitrary sign open3d picks.
-    normals = np.asarray(cloud.normals)
-    outward = np.asarray(cloud.points) * np.array([1.0, 1.0, 0.0])
-    flip = np.einsum("ij,ij->i", normals, outward) < 0
-    normals[flip] *= -1.0
+    points, normals = oriented_points(points_m, settings)
     # open3d's compute_fpfh_feature with a hybrid search, bit for bit, compiled (fpfh.py)
     histograms = fpfh_histograms(  # (points, 33), each 11-bin third sums to 200
-        np.asarray(cloud.points),
-        normals,
-        settings.feature_radius_m,
-        2 * settings.max_neighbours,
-        map_parts,
+        points, normals, settings.feature_radius_m, 2 * settings.max_neighbours, map_parts
     )
     return np.concatenate([histograms.mean(0), histograms.std(0)]).astype(np.float32)
 

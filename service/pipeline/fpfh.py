@@ -67,7 +67,7 @@ def fpfh_histograms(
     finite = bool(np.isfinite(points).all() and np.isfinite(normals).all())
     cells = (points.max(axis=0) - points.min(axis=0)) / radius + 2 if finite else None
     if cells is None or float(np.prod(cells)) > MAX_CELLS:
-        return _open3d_histograms(points, normals, radius, max_nn)
+        return open3d_histograms(points, normals, radius, max_nn)
     ijk, dims, order, sorted_keys = _grid(points, float(radius))
     indices = np.zeros((n, max_nn), dtype=np.int64)
     distance2 = np.zeros((n, max_nn))
@@ -89,9 +89,11 @@ def fpfh_histograms(
     return out
 
 
-def _open3d_histograms(
+def open3d_histograms(
     points: np.ndarray, normals: np.ndarray, radius: float, max_nn: int
 ) -> np.ndarray:
+    """open3d's own `compute_fpfh_feature` of the oriented cloud, in `fpfh_histograms`' layout:
+    the reference, and the path for clouds the grid does not take."""
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
     search = o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn)
