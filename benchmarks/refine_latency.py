@@ -4,7 +4,8 @@
 
 On the committed sample (36 views) and the realistic scene of `benchmarks/scene_latency.py`
 (36 VGA views, floor, wall and table in view), the median milliseconds of each stage of
-`fuse_capture` with `refine=None` and with the service's `RefineSettings()`; writes
+`fuse_capture` with `refine=None`, with the service's `RefineSettings()` and with the
+refinement it replaced (voxel thinning, F from every view), the three in turn; writes
 `reports/refine_latency.json`.
 """
 
@@ -36,14 +37,23 @@ def main() -> None:
                     "cores": os.cpu_count(), "stages_ms_p50": {}}  # fmt: skip
     captures = {"sample (36 views)": read_wire(REPO / "samples" / "capture"),
                 "scene (36 VGA views, floor, wall, table)": scene_capture(36)}  # fmt: skip
+    variants = {
+        "plain": None,
+        "refined": RefineSettings(),
+        # the service's refinement before (reports/refine_selection.md), for the ratio
+        "refined, voxel thinning, F from every view (before)": RefineSettings(
+            thinning="voxel", normal_neighbours=10, fit_source_stride=1
+        ),
+    }
     for name, capture in captures.items():
-        for label, refine in (("plain", None), ("refined", RefineSettings())):
-            runs = []
-            for _ in range(a.repeats):
+        runs: dict[str, list[dict[str, float]]] = {label: [] for label in variants}
+        for _ in range(a.repeats):  # the variants in turn, so that a busy machine slows each alike
+            for label, refine in variants.items():
                 t = Timings()
                 fuse_capture(capture, prep, timings=t, refine=refine)
-                runs.append(t.ms)
-            stages = {k: round(float(np.median([r[k] for r in runs])), 1) for k in runs[0]}
+                runs[label].append(t.ms)
+        for label, got in runs.items():
+            stages = {k: round(float(np.median([r[k] for r in got])), 1) for k in got[0]}
             report["stages_ms_p50"][f"{name}, {label}"] = stages
             print(f"{name}, {label}: {stages}", flush=True)
     (REPO / "reports" / "refine_latency.json").write_text(json.dumps(report, indent=1) + "\n")

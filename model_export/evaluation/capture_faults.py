@@ -85,7 +85,10 @@ SWING_PERIOD_VIEWS = 9.0
 PARTIAL_VIEWS = {"turn 270 deg": 27, "turn 180 deg": 18}
 # Pose refinement as the service runs it (its last check: the views came closer by 0.2 %),
 # and without that check, to measure what it buys.
-REFINEMENTS = {"refined": RefineSettings(), "refined, no gain check": RefineSettings(min_gain=None)}
+REFINEMENTS = {
+    "refined": RefineSettings(),
+    "refined, no gain check": RefineSettings(min_gain=None, swing_min_gain=None),
+}
 RULE_TURNS_DEG = (30, 60, 90, 120, 150, 180, 210, 240, 270, 300, 330, 350)
 RULE_TOPS = (0.0, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
 RULE_TOLERANCE = 0.01

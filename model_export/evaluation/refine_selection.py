@@ -24,6 +24,7 @@ import json
 import multiprocessing
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -53,22 +54,25 @@ REPORT = Path("reports/refine_selection")
 
 _ALL_PAIRS = (float("inf"),) * 3
 _TO_15_MM = (0.06,) * 3 + (0.04,) * 3 + (0.025,) * 3 + (0.015,) * 3
+# The schedule was chosen with voxel thinning (the rows marked so), then the thinning, then
+# how many views' points fit F.
+_VOXEL = RefineSettings(thinning="voxel", normal_neighbours=10, fit_source_stride=1)
 VARIANTS: dict[str, RefineSettings] = {
-    "F: every pair from the start, reach to 15 mm (before)": RefineSettings(
-        pair_reach_m=_ALL_PAIRS, max_distance_m=_TO_15_MM, swing=False, min_gain=None
+    "F: every pair from the start, reach to 15 mm (voxel thinning)": replace(
+        _VOXEL, pair_reach_m=_ALL_PAIRS, max_distance_m=_TO_15_MM, swing=False, min_gain=None
     ),
-    "F: pairs join as the reach narrows, to 15 mm": RefineSettings(
-        max_distance_m=_TO_15_MM, swing=False, min_gain=None
+    "F: pairs join as the reach narrows, to 15 mm (voxel thinning)": replace(
+        _VOXEL, max_distance_m=_TO_15_MM, swing=False, min_gain=None
     ),
-    "F: pairs join as the reach narrows, to 25 mm (chosen)": RefineSettings(
-        swing=False, min_gain=None
+    "F: pairs join as the reach narrows, to 25 mm (voxel thinning)": replace(
+        _VOXEL, swing=False, min_gain=None
     ),
-    "service's before (+ gain check, + swing)": RefineSettings(
-        pair_reach_m=_ALL_PAIRS, max_distance_m=_TO_15_MM
+    "F: the same, random draws on local planes": RefineSettings(
+        swing=False, min_gain=None, fit_source_stride=1
     ),
-    "service's now (+ gain check, + swing)": RefineSettings(),
-    "service's now, F from every 2nd view's points": RefineSettings(fit_source_stride=2),
-    "service's now, F from every 3rd view's points": RefineSettings(fit_source_stride=3),
+    "service's with voxel thinning (+ gain check, + swing)": _VOXEL,
+    "service's with random draws, F from every view's points": RefineSettings(fit_source_stride=1),
+    "service's now: random draws, F from every 2nd view's points (chosen)": RefineSettings(),
 }
 
 

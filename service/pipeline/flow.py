@@ -148,7 +148,8 @@ def fuse_capture(
     report = refine_report if refine_report is not None else RefineReport()
     t = time.perf_counter()
     T_G_camera = gravity_frame_poses(capture.T_world_camera, capture.T_world_gripper)
-    posed = refine_poses(crops, capture.T_world_camera, T_G_camera, refine, report)
+    posed = refine_poses(crops, capture.T_world_camera, T_G_camera, refine, report,
+                         _segment_pool().map)  # fmt: skip
     t = timings.stage("refine", t)
     if report.applied:
         # The region below the gripper and the support planes were placed with the reported
@@ -301,7 +302,8 @@ def fuse_segmented(
     if T_G_camera is None:
         T_G_camera = gravity_frame_poses(T_world_camera, T_world_gripper)
     if refine is not None:
-        T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report)
+        T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report,
+                                  _segment_pool().map)  # fmt: skip
         t = timings.stage("refine", t)
     points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
     timings.stage("fuse", t)

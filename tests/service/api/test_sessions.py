@@ -160,8 +160,14 @@ def test_pose_refinement_is_asked_for_in_meta_and_reported_on_both_routes(tiny_b
             assert asked["probabilities"] == plain["probabilities"]
         sid = _open(client, turn, refine_poses=True).json()["session_id"]
         answer = _add(client, sid, turn, range(12)).json()
-        assert answer["pose_refinement"] == report
-        assert answer["probabilities"] == asked["probabilities"]
+        # The same fit on both routes; only the one-shot route segments the capture again at
+        # the corrected poses (a session keeps each frame's crop, not its depth).
+        streamed, one_shot = dict(answer["pose_refinement"]), dict(report)
+        assert streamed.pop("resegmented") is False
+        resegmented = one_shot.pop("resegmented")
+        assert streamed == one_shot
+        if not resegmented:
+            assert answer["probabilities"] == asked["probabilities"]
 
 
 def test_an_abandoned_session_is_swept_without_another_session_request(tiny_bundle, turn):

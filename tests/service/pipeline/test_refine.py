@@ -67,7 +67,7 @@ def test_exact_poses_get_a_correction_of_noise_size(sample):
     report = RefineReport()
     kept = fuse_capture(capture, PREP, refine=RefineSettings(min_gain=None), refine_report=report)
     assert report.applied and report.translation_m < 0.01 and report.rotation_deg < 1.0
-    assert shape_error_m(kept, clean) < 0.005  # measured 3.2 mm: the fit's own noise
+    assert shape_error_m(kept, clean) < 0.005  # measured 2.7 mm: the fit's own noise
     assert report.to_dict()["views"] == capture.n_frames
 
 
@@ -109,3 +109,51 @@ def test_pairs_far_apart_in_the_turn_join_once_the_reach_has_narrowed():
     assert {a for a, _ in strided} == set(range(0, 36, 2))
     assert {(b - a) % 36 for a, b in strided} == {1, 3, 9}
     assert {v for pair in strided for v in pair} == set(range(36))
+
+
+def test_random_thinning_puts_drawn_points_on_their_surface(sample):
+    """Sources are among the targets, both on the plane of their drawn neighbours: within
+    the sensor's noise of the view's raw points, with unit normals; voxel thinning, the
+    other choice, matches sources to sources."""
+    from service.pipeline.flow import segment_and_cut
+    from service.pipeline.refine import _views
+
+    capture, _ = sample
+    crops, _ = segment_and_cut(capture, PREP.region, PREP.support)
+    s = RefineSettings()
+    views = _views(crops, capture.T_world_camera, s)
+    assert len(views) == capture.n_frames
+    for v in views:
+        assert len(v.p_cam) <= s.max_points_per_view and len(v.q_cam) <= s.max_target_points
+        assert cKDTree(v.q_cam).query(v.p_cam)[0].max() == 0.0  # every source is a target
+        np.testing.assert_allclose(np.linalg.norm(v.m_cam, axis=1), 1.0, atol=1e-9)
+        crop = crops[v.index]
+        assert crop is not None
+        T_cw = np.linalg.inv(capture.T_world_camera[v.index])
+        raw = (crop.points_m.astype(np.float64) + crop.origin_m) @ T_cw[:3, :3].T + T_cw[:3, 3]
+        assert np.median(cKDTree(raw).query(v.q_cam)[0]) < 0.004
+    voxel = _views(crops, capture.T_world_camera, replace(s, thinning="voxel"))
+    assert all(v.q_cam is v.p_cam for v in voxel)
+    again = _views(crops, capture.T_world_camera, s)
+    assert all(np.array_equal(a.q_cam, b.q_cam) for a, b in zip(views, again, strict=True))
+
+
+def test_the_pool_gives_the_same_bits_as_one_thread(sample):
+    """The views' planes and each target view's matches on two threads (the service's pool):
+    the same correction, swing and poses as computed in turn."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from service.pipeline.flow import segment_and_cut
+    from service.pipeline.fusion import gravity_frame_poses
+    from service.pipeline.refine import refine_poses
+
+    capture, _ = sample
+    bad = replace(capture, T_world_camera=capture.T_world_camera @ hand_eye_error(1.0, 2.0, 1))
+    crops, _ = segment_and_cut(bad, PREP.region, PREP.support)
+    T = gravity_frame_poses(bad.T_world_camera, bad.T_world_gripper)
+    one, two = RefineReport(), RefineReport()
+    alone = refine_poses(crops, bad.T_world_camera, T, RefineSettings(), one)
+    with ThreadPoolExecutor(2) as pool:
+        pooled = refine_poses(crops, bad.T_world_camera, T, RefineSettings(), two, pool.map)
+    assert one.applied and one.to_dict() == two.to_dict()
+    assert np.array_equal(alone, pooled)
