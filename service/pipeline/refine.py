@@ -97,9 +97,9 @@ class RefineSettings:
     # step 0.3-0.6 deg at the schedule's end, and settle two to four steps later.
     max_extra_steps: int = 6
     # Refuse a correction that brings the views closer by less than this share (None: no such
-    # check). On the product's own designs the check ties with none (reports/capture_faults.md:
-    # it loses a little under hand-eye errors, gains on a swinging garment); it is kept because
-    # it leaves a capture that needs no correction as it was.
+    # check). It leaves a capture that needs no correction as it was; on the product's own
+    # designs, at exact poses and the three diagonal errors, it does from 1.3 points worse to
+    # 5.3 better than none (reports/capture_faults.md).
     min_gain: float | None = 0.002
     max_translation_m: float = 0.05
     max_rotation_deg: float = 8.0
