@@ -48,7 +48,8 @@ _POOL_LOCK = threading.Lock()
 
 def _segment_pool() -> ThreadPoolExecutor:
     """The threads that segment a request's frames side by side, make the encoder's draws side
-    by side and compute the two halves of the FPFH passes. Callers wait on what they submit,
+    by side and compute the two halves of the FPFH passes and of pose refinement's views and
+    matches. Callers wait on what they submit,
     so nothing running on these threads may submit to them."""
     with _POOL_LOCK:
         if not _POOL:

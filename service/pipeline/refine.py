@@ -427,14 +427,11 @@ def refine_poses(
     )
     F = np.eye(4)
     step_m = float("inf")
-    schedule = iter(s.max_distance_m)
-    extra = 0
-    while True:
-        distance = next(schedule, None)
-        if distance is None:  # past the schedule: at the narrowest reach, until it settles
-            if step_m <= s.converged_m or extra >= s.max_extra_steps:
-                break
-            distance, extra = final, extra + 1
+    schedule = list(s.max_distance_m)
+    for k in range(len(schedule) + s.max_extra_steps):
+        if k >= len(schedule) and step_m <= s.converged_m:
+            break  # past the schedule, steps at the narrowest reach only until it settles
+        distance = schedule[k] if k < len(schedule) else final
         H, g, _, count = _system(views, _pairs(views, s, distance, s.fit_source_stride),
                                  T_G_camera, F, distance, cos_max, map_parts)  # fmt: skip
         if count < 6:
