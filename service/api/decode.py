@@ -297,7 +297,7 @@ def decode_points(part: DepthPart) -> np.ndarray:
 def _load_with_open3d(data: bytes, suffix: str) -> np.ndarray:
     import tempfile
 
-    import open3d as o3d
+    from service.open3d_lean import o3d
 
     with tempfile.NamedTemporaryFile(suffix=suffix) as f:
         f.write(data)

@@ -14,8 +14,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 
+from service.open3d_lean import o3d
 from service.pipeline.fpfh import fpfh_histograms
 
 DESCRIPTOR_POINTS = 2048

@@ -24,6 +24,11 @@ class OnnxEncoder:
         # descriptors, the segmentation of a request beside it). They sleep instead; the
         # results are the same bits (tested at 1 and 2 threads).
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        # Without the memory pattern, each intermediate tensor is taken from the arena as it is
+        # made and handed back when it dies, instead of one block planned for all of them at
+        # once: the four draws' run holds 35 MiB instead of 62, as fast, the same bits
+        # (measured on the default bundle's encoder; tested).
+        options.enable_mem_pattern = False
         try:
             self.session = ort.InferenceSession(
                 str(path), sess_options=options, providers=["CPUExecutionProvider"]

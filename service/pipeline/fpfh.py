@@ -26,8 +26,8 @@ import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
-import open3d as o3d
 
+from service.open3d_lean import o3d
 from service.pipeline.compiled import compiled_ieee
 
 BINS = 11  # per pair feature; a histogram has 3 * BINS

@@ -52,10 +52,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from service.open3d_lean import o3d
 from service.pipeline.segment import Crop
 
 

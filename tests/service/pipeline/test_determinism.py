@@ -89,3 +89,26 @@ def test_compiled_segmentation_gives_numpys_bits(monkeypatch, source):
         assert compiled[0].size > 1000 and compiled[4] >= compiled[0].size
         for a, b in zip(compiled, reference, strict=True):
             assert np.asarray(a).dtype == np.asarray(b).dtype and np.array_equal(a, b)
+
+
+def test_the_encoder_without_its_memory_pattern_gives_the_planned_runs_bits():
+    """`OnnxEncoder` turns ONNX Runtime's memory pattern off (less memory held): the features
+    of a batch of draws are the bits of a session that plans its memory, at 1 and 2 threads."""
+    import onnxruntime as ort
+
+    from service.pipeline.encoder import OnnxEncoder
+
+    path = DEFAULT_BUNDLE / "encoder.onnx"
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 2
+    assert options.enable_mem_pattern  # ONNX Runtime's default, the reference here
+    planned = ort.InferenceSession(str(path), sess_options=options,
+                                   providers=["CPUExecutionProvider"])  # fmt: skip
+    rng = np.random.default_rng(3)
+    for threads in (1, 2):
+        encoder = OnnxEncoder(path, threads=threads)
+        for batch in (4, 1, 4):
+            points = rng.normal(0.0, 0.4, (batch, 1024, 3)).astype(np.float32)
+            knn = rng.integers(0, 1024, (batch, 1024, encoder.k))
+            (reference,) = planned.run(["feature"], {"points": points, "knn": knn})
+            np.testing.assert_array_equal(encoder.features(points, knn), reference)
