@@ -9,6 +9,7 @@ import joblib
 import numpy as np
 
 from service.errors import BundleError
+from service.pipeline.novelty import freeze_layers
 
 
 class GarmentClassifier:
@@ -22,6 +23,7 @@ class GarmentClassifier:
             raise BundleError(
                 f"the classifier predicts {predicted} but the bundle names {list(classes)}."
             )
+        freeze_layers(estimator)  # its MLPs' weights converted to float64 once, not per call
         self.estimator = estimator
         self.classes = classes
         self._columns = np.array([predicted.index(c) for c in classes])

@@ -16,6 +16,7 @@ predictions (families and items the model did not see), never on the test source
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -89,9 +90,62 @@ def logits_of(final: Any, z: np.ndarray) -> np.ndarray:
     if not relu or getattr(final, "out_activation_", None) != "softmax":
         raise ValueError("logits need a linear model or a multi-class ReLU MLP")
     h = np.asarray(z, dtype=np.float64)
-    for w, b in zip(final.coefs_[:-1], final.intercepts_[:-1], strict=True):
+    layers = _frozen_layers(final) or list(zip(final.coefs_, final.intercepts_, strict=True))
+    for w, b in layers[:-1]:
         h = np.maximum(h @ w + b, 0.0)
-    return h @ final.coefs_[-1] + final.intercepts_[-1]
+    w, b = layers[-1]
+    return h @ w + b
+
+
+# An MLP's weight arrays and their float64 conversions, kept by `freeze_layers` beside the
+# MLP rather than on it (a frozen model pickled again holds no copies).
+_FROZEN: weakref.WeakKeyDictionary[
+    Any, tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]
+] = weakref.WeakKeyDictionary()
+
+
+def freeze_layers(estimator: Any) -> None:
+    """Make every MLP inside `estimator` (a NoveltyTemperature, a pipeline, an ensemble, or an
+    MLP) read-only, and keep its weights converted to float64 once for `logits_of`.
+
+    An MLP fitted on float32 features holds float32 weights; `logits_of` multiplies float64
+    rows by them, and numpy converted each weight matrix to float64 on every call (a capture's
+    five members: 0.4 of its 0.6 ms). The kept copies are those conversions, made once, so the
+    products are the same bits (tested). The service freezes its classifier when it loads it;
+    a model still being fitted is never frozen, and a refitted one (new weight arrays) or one
+    whose weights can be written is multiplied as before."""
+    if hasattr(estimator, "coefs_") and hasattr(estimator, "intercepts_"):
+        arrays = [*estimator.coefs_, *estimator.intercepts_]
+        for a in arrays:
+            a.setflags(write=False)
+        layers = zip(estimator.coefs_, estimator.intercepts_, strict=True)
+        converted = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
+        _FROZEN[estimator] = (arrays, converted)
+        return
+    inner = getattr(estimator, "model", None)
+    parts = [] if inner is None else [inner]
+    parts += [step for _, step in getattr(estimator, "steps", [])]
+    parts += list(getattr(estimator, "estimators_", []))
+    for part in parts:
+        freeze_layers(part)
+
+
+def is_frozen(estimator: Any) -> bool:
+    """Whether `freeze_layers` keeps float64 weights for this MLP."""
+    return estimator in _FROZEN
+
+
+def _frozen_layers(final: Any) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """The float64 weights `freeze_layers` kept, while they are still those of the MLP."""
+    kept = _FROZEN.get(final)
+    if kept is None:
+        return None
+    arrays, converted = kept
+    now = [*final.coefs_, *final.intercepts_]
+    current = len(now) == len(arrays) and all(
+        a is b and not a.flags.writeable for a, b in zip(now, arrays, strict=True)
+    )
+    return converted if current else None
 
 
 def temperature_of(distance: np.ndarray, a: float, b: float) -> np.ndarray:
