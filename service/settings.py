@@ -38,4 +38,8 @@ class Settings(BaseSettings):
     # Pose refinement (pipeline.refine) when a request does not say (reports/capture_faults.md).
     refine_poses: bool = False
     onnx_threads: int = 2
+    # Multipart file parts past 1 MB written into their spool file on the event loop
+    # (service.api.uploads: a third less server CPU a capture); False gives Starlette's own
+    # writes, each chunk in a worker thread, for a temp folder on a disk slow enough to stall.
+    upload_writes_in_place: bool = True
     log_level: str = "info"

@@ -16,6 +16,7 @@ from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, RequestRecordMiddleware
 from service.api.openapi import install_openapi
+from service.api.uploads import write_uploads_in_place
 from service.bundle import load_bundle
 from service.errors import BundleError
 from service.runtime import hold_blas_to_one_thread
@@ -40,6 +41,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the bundle is loaded and verified when the app starts."""
     settings = settings or Settings()
     hold_blas_to_one_thread()  # here, not in the lifespan: on the caller's (main) thread
+    write_uploads_in_place(settings.upload_writes_in_place)  # a depth part's chunks, no hops
     state = ModelState(slots=threading.BoundedSemaphore(settings.max_concurrent_requests),
                        max_queued=settings.max_queued_requests,
                        queue_wait_s=settings.queue_wait_s)  # fmt: skip
