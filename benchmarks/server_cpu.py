@@ -36,6 +36,7 @@ if __package__ in (None, ""):  # run as a script: the repository's root is not o
 
 from benchmarks.scene_latency import post_binary, post_multipart  # noqa: E402
 from benchmarks.served import served_process  # noqa: E402
+from benchmarks.soak import rss_mb  # noqa: E402
 from model_export.sensor.upload import read_wire  # noqa: E402
 from service.bundle import load_bundle  # noqa: E402
 
@@ -48,13 +49,6 @@ def cpu_seconds(pid: int) -> float:
     """User + system CPU time of the process so far."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def rss_mib(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
 
 
 def measure(writes: str, bundle: Path, n: int) -> dict:
@@ -87,7 +81,7 @@ def measure(writes: str, bundle: Path, n: int) -> dict:
                           "client_wall_p50_ms": round(statistics.median(walls), 1)}  # fmt: skip
             if totals:
                 out[route]["server_total_p50_ms"] = round(statistics.median(totals), 1)
-        out["rss_mib_after"] = round(rss_mib(proc.pid), 1)
+        out["rss_mib_after"] = round(rss_mb(proc.pid), 1)
         oip.close()
     return out
 
