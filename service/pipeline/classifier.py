@@ -9,6 +9,7 @@ import joblib
 import numpy as np
 
 from service.errors import BundleError
+from service.pipeline.calibrated import calibrated_svm
 from service.pipeline.novelty import freeze_layers
 
 
@@ -24,6 +25,7 @@ class GarmentClassifier:
                 f"the classifier predicts {predicted} but the bundle names {list(classes)}."
             )
         freeze_layers(estimator)  # its MLPs' weights converted to float64 once, not per call
+        self._svm = calibrated_svm(estimator)  # the paper's SVM without scikit-learn's checks
         self.estimator = estimator
         self.classes = classes
         self._columns = np.array([predicted.index(c) for c in classes])
@@ -38,6 +40,8 @@ class GarmentClassifier:
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """(B, 512) float32 -> (B, C) float64 rows summing to 1, columns in `classes` order."""
-        proba = np.asarray(self.estimator.predict_proba(features), dtype=np.float64)
+        fast = None if self._svm is None else self._svm.predict_proba(features)
+        raw = self.estimator.predict_proba(features) if fast is None else fast
+        proba = np.asarray(raw, dtype=np.float64)
         proba = proba[:, self._columns]
         return proba / proba.sum(axis=1, keepdims=True)

@@ -45,3 +45,27 @@ def test_frozen_weights_are_used_only_while_they_are_the_mlps():
     other = _mlp(1)
     mlp.coefs_, mlp.intercepts_ = other.coefs_, other.intercepts_  # ... only given new weights
     np.testing.assert_array_equal(logits_of(mlp, z), logits_of(other, z))
+
+
+def test_the_paper_bundles_svm_in_numpy_gives_scikit_learns_bits():
+    """`calibrated.CalibratedSvm` against `CalibratedClassifierCV.predict_proba` of the paper
+    bundle: float32 rows (as served) and float64 rows, one and several, bit for bit; inputs it
+    does not take go to scikit-learn."""
+    from service.pipeline.calibrated import calibrated_svm
+
+    estimator = joblib.load(DEFAULT_BUNDLE.parent / "paper" / "classifier.joblib")
+    fast = calibrated_svm(estimator)
+    assert fast is not None and len(fast.folds) == 5
+    rng = np.random.default_rng(4)
+    for rows, dtype in ((1, np.float32), (9, np.float32), (3, np.float64)):
+        x = rng.normal(0.0, 2.0, (rows, fast.width)).astype(dtype)
+        np.testing.assert_array_equal(fast.predict_proba(x), estimator.predict_proba(x))
+    assert fast.predict_proba(np.full((1, fast.width), np.nan, np.float32)) is None
+    assert fast.predict_proba(np.zeros((1, fast.width + 1), np.float32)) is None
+    classes = ("pants", "shorts", "shirt", "tshirt", "towel")
+    served, asked = GarmentClassifier(estimator, classes), GarmentClassifier(estimator, classes)
+    asked._svm = None  # scikit-learn's own predict_proba
+    x = rng.normal(size=(2, fast.width)).astype(np.float32)
+    np.testing.assert_array_equal(served.probabilities(x), asked.probabilities(x))
+    # The default bundle's estimator is another kind: answered by itself.
+    assert calibrated_svm(joblib.load(DEFAULT_BUNDLE / "classifier.joblib")) is None
