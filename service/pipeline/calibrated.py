@@ -8,8 +8,9 @@ the same row again in each of the five folds' scaler, SVM and five calibrators
 same order and the same dtypes (scikit-learn 1.9: the scaler's mean and scale cast to the row's
 float dtype, then X @ coef_.T + intercept_, expit(-(a T + b)), each fold's rows normalised, the
 folds' mean), so the probabilities are the same bits (tested against scikit-learn's own on
-random and stored features). `calibrated_svm` returns None for any other estimator, and the
-service then asks the estimator itself.
+random rows of the paper bundle's width). `calibrated_svm` returns None for any other estimator,
+or where scikit-learn no longer has the classes it checks for, and the service then asks the
+estimator itself.
 """
 
 from __future__ import annotations
@@ -55,10 +56,13 @@ class CalibratedSvm:
 
 def calibrated_svm(estimator: Any) -> CalibratedSvm | None:
     """The estimator as a `CalibratedSvm`, or None where it is not exactly that kind."""
-    from sklearn.calibration import CalibratedClassifierCV, _SigmoidCalibration
-    from sklearn.pipeline import Pipeline
-    from sklearn.preprocessing import LabelEncoder, StandardScaler
-    from sklearn.svm import LinearSVC
+    try:  # `_SigmoidCalibration` is scikit-learn's own, not its API: gone, nothing is taken over
+        from sklearn.calibration import CalibratedClassifierCV, _SigmoidCalibration
+        from sklearn.pipeline import Pipeline
+        from sklearn.preprocessing import LabelEncoder, StandardScaler
+        from sklearn.svm import LinearSVC
+    except ImportError:
+        return None
 
     if not isinstance(estimator, CalibratedClassifierCV) or estimator.method != "sigmoid":
         return None

@@ -111,9 +111,10 @@ def freeze_layers(estimator: Any) -> None:
     An MLP fitted on float32 features holds float32 weights; `logits_of` multiplies float64
     rows by them, and numpy converted each weight matrix to float64 on every call (a capture's
     five members: 0.4 of its 0.6 ms). The kept copies are those conversions, made once, so the
-    products are the same bits (tested). The service freezes its classifier when it loads it;
-    a model still being fitted is never frozen, and a refitted one (new weight arrays) or one
-    whose weights can be written is multiplied as before."""
+    products are the same bits (tested). The service freezes its classifier when it loads it
+    (`GarmentClassifier`). A frozen MLP fitted again in place (warm_start, partial_fit) raises
+    on its read-only weights rather than being multiplied by stale copies; one refitted with new
+    weight arrays, or whose weights can be written, is multiplied as before."""
     if hasattr(estimator, "coefs_") and hasattr(estimator, "intercepts_"):
         arrays = [*estimator.coefs_, *estimator.intercepts_]
         for a in arrays:
