@@ -186,7 +186,10 @@ def load_shard(path: Path) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
     """The fused clouds ((2048, 3) float32 metres, gravity frame) of one shard and their tags."""
     with np.load(path) as npz:
         keep = np.flatnonzero(npz["n_fused"] > 0)
-        clouds = [dequantise(npz["points_q"][j], npz["bbox_m"][j]) for j in keep]
+        # Each array read from the archive once: `npz[name]` decompresses the whole array on
+        # every access, and indexing it per cloud read a shard's points once per cloud.
+        points_q, bbox_m = npz["points_q"], npz["bbox_m"]
+        clouds = [dequantise(points_q[j], bbox_m[j]) for j in keep]
         tags = {f: npz[f][keep] for f in ("index", *FIELDS)}
     return clouds, tags
 
