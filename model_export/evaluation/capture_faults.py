@@ -474,6 +474,50 @@ def _accuracy(rows: list[dict[str, Any]], condition: str) -> dict[str, float] | 
     return out
 
 
+PAIRED_RESAMPLES = 2000
+PAIRED_CONDITIONS = tuple(f"hand-eye {cm:g} cm {deg:g} deg" for cm, deg in HAND_EYE[1:])
+
+
+def paired_change(rows: list[dict[str, Any]], condition: str, reference: str = "nominal",
+                  seed: int = 0) -> dict[str, Any] | None:  # fmt: skip
+    """Accuracy at `condition` minus accuracy at `reference` on the captures that have both
+    (each capture against itself): the captures lost (right at the reference, wrong at the
+    condition) and gained, and a 90 % interval of the difference from resampling the garments
+    with their captures (a garment's captures err alike, so they are drawn together)."""
+    both = [r for r in rows if reference in r["conditions"] and condition in r["conditions"]]
+    pairs = [(f"{r['source']}/{r['item']}", r["conditions"][reference].get("label") == r["label"],
+              r["conditions"][condition].get("label") == r["label"]) for r in both]  # fmt: skip
+    if not pairs:
+        return None
+    garments = sorted({g for g, _, _ in pairs})
+    at = {g: i for i, g in enumerate(garments)}
+    right = np.zeros((len(garments), 2))
+    count = np.zeros(len(garments))
+    for g, before, after in pairs:
+        right[at[g]] += (before, after)
+        count[at[g]] += 1
+    rng = np.random.default_rng(seed)
+    drawn = rng.integers(0, len(garments), (PAIRED_RESAMPLES, len(garments)))
+    totals = right[drawn].sum(axis=1)
+    differences = (totals[:, 1] - totals[:, 0]) / count[drawn].sum(axis=1)
+    low, high = np.percentile(differences, [5.0, 95.0])
+    before = np.array([b for _, b, _ in pairs])
+    after = np.array([a for _, _, a in pairs])
+    return {"difference": float(after.mean() - before.mean()),
+            "lost": int((before & ~after).sum()), "gained": int((~before & after).sum()),
+            "interval90": [float(low), float(high)], "captures": len(pairs),
+            "garments": len(garments)}  # fmt: skip
+
+
+def paired_losses(rows: list[dict[str, Any]], sources: list[str]) -> dict[str, Any]:
+    """`paired_change` of every hand-eye error, refined (the service's gain check), against
+    the nominal capture, per source and over the sources pooled."""
+    groups = {s: [r for r in rows if r["source"] == s] for s in sources}
+    groups["pooled"] = [r for r in rows if r["source"] in sources]
+    return {g: {c: paired_change(rs, c + " refined") for c in PAIRED_CONDITIONS}
+            for g, rs in groups.items()}  # fmt: skip
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     by_source: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
@@ -495,6 +539,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "conditions": {c: a for c in conditions if (a := _accuracy(rs, c)) is not None},
             "views_curve": curve,
         }
+    full = [s for s, v in summary["sources"].items() if PAIRED_CONDITIONS[0] in v["conditions"]]
+    summary["paired"] = paired_losses(rows, full)
     own = [r for r in rows if r["source"] in SELECTION_SOURCES]
     rule, figures = choose_rule(own)
     summary["stopping_rule"] = {"rule": {"min_turn_deg": rule.min_turn_deg,
@@ -514,9 +560,36 @@ def write_rule(rule: dict[str, Any], bundle_dir: Path = DEFAULT_BUNDLE) -> None:
     path.write_text(json.dumps(manifest, indent=2) + "\n")
 
 
+def paired_lines(paired: dict[str, Any] | None) -> list[str]:
+    """The paired losses' table in markdown (none for a summary without them)."""
+    if not paired:
+        return []
+    lines = ["### Accuracy lost to the error, each capture against itself without it", "",
+             "Refined (the service's gain check) at the error, against the plain capture without "
+             "it; points of accuracy, the 90 % interval from resampling the garments with their "
+             "captures, and the captures lost and gained.", "",
+             "| source | " + " | ".join(c.removeprefix("hand-eye ") for c in PAIRED_CONDITIONS)
+             + " | captures (garments) |", "|---" * (len(PAIRED_CONDITIONS) + 2) + "|"]  # fmt: skip
+    for group, by in paired.items():
+        cells, size = [], ""
+        for c in PAIRED_CONDITIONS:
+            p = by.get(c)
+            if p is None:
+                cells.append("-")
+                continue
+            low, high = p["interval90"]
+            cells.append(f"{100 * p['difference']:+.1f} ({100 * low:+.1f} to {100 * high:+.1f}; "
+                         f"{p['lost']} lost, {p['gained']} gained)")  # fmt: skip
+            size = f"{p['captures']} ({p['garments']})"
+        lines.append(f"| {group} | " + " | ".join(cells) + f" | {size} |")
+    return [*lines, ""]
+
+
 def markdown(summary: dict[str, Any], seconds: float | None) -> str:
+    rows_s = summary.get("rows_seconds")
     timing = (f"{seconds:.0f} s" if seconds is not None
-              else "this report rewritten from the cached rows")  # fmt: skip
+              else "this report rewritten from the cached rows"
+              + (f", computed in {rows_s:.0f} s" if rows_s else ""))  # fmt: skip
     lines = ["# Captures as a robot makes them", "",
              "**All data synthetic.** `foreign_meshes*` rest on the eight third-party meshes (test "
              "only, never fitted or chosen on); the other sources are the product's own designs "
@@ -559,6 +632,7 @@ def markdown(summary: dict[str, Any], seconds: float | None) -> str:
         + ").",
         "",
     ]
+    lines += paired_lines(summary.get("paired"))
     lines += ["### The whole grid: accuracy plain -> refined (chamfer, mm, refined)", "",
               "Rows: the shift; columns: the turn (the same drawn direction and axis at every "
               "size, per capture).", ""]  # fmt: skip
@@ -678,6 +752,11 @@ def main() -> None:
     seconds: float | None = time.perf_counter() - started if computed else None
     summary["seconds"] = None if seconds is None else round(seconds, 1)
     summary["captures_computed"] = computed
+    previous = a.report.with_suffix(".json")
+    if seconds is None and previous.exists():
+        # Rewritten from cached rows: say how long the run that computed them took.
+        before = json.loads(previous.read_text())
+        summary["rows_seconds"] = before.get("seconds") or before.get("rows_seconds")
     a.report.parent.mkdir(parents=True, exist_ok=True)
     a.report.with_suffix(".json").write_text(json.dumps(summary, indent=1) + "\n")
     figure(summary, a.report.parent / "figures" / "capture_faults.png")

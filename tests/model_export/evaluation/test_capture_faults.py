@@ -120,3 +120,50 @@ def test_collect_scores_cached_rows_of_another_classifier_again(views_case, tmp_
     (rescored,) = cf.collect([case], tmp_path, workers=1)
     assert rescored == row
     assert json.loads((folder / f"{case.key}.json").read_text()) == row
+
+
+def _paired_row(source: str, item: str, before: bool, after: bool) -> dict:
+    condition = cf.PAIRED_CONDITIONS[1] + " refined"
+    return {"source": source, "item": item, "label": "shirt",
+            "conditions": {"nominal": {"label": "shirt" if before else "pants"},
+                           condition: {"label": "shirt" if after else "towel"}}}  # fmt: skip
+
+
+def test_the_paired_change_counts_each_capture_against_itself():
+    rows = [_paired_row("a", f"g{i}", True, True) for i in range(6)]
+    rows += [_paired_row("a", "g6", True, False), _paired_row("a", "g7", False, True)]
+    rows += [_paired_row("a", "g8", True, False), _paired_row("b", "g0", False, False)]
+    p = cf.paired_change(rows, cf.PAIRED_CONDITIONS[1] + " refined")
+    assert p is not None
+    assert (p["lost"], p["gained"], p["captures"]) == (2, 1, 10)
+    assert p["garments"] == 10  # source/item: "b/g0" is not "a/g0"
+    assert np.isclose(p["difference"], -0.1)
+    low, high = p["interval90"]
+    assert low <= p["difference"] <= high and low < high
+
+
+def test_the_paired_interval_draws_a_garments_captures_together():
+    # One garment's four captures are all lost: resampled together, the interval is wider than
+    # the same four losses spread over four garments.
+    together = [_paired_row("a", "g0", True, False) for _ in range(4)]
+    together += [_paired_row("a", f"g{i}", True, True) for i in range(1, 9) for _ in range(4)]
+    spread = [_paired_row("a", f"g{i}", True, i > 3) for i in range(36)]
+    name = cf.PAIRED_CONDITIONS[1] + " refined"
+    a, b = cf.paired_change(together, name), cf.paired_change(spread, name)
+    assert a is not None and b is not None
+    assert np.isclose(a["difference"], b["difference"])
+    assert np.ptp(a["interval90"]) > np.ptp(b["interval90"])
+    assert cf.paired_change(together, "no such condition") is None
+
+
+def test_the_summary_holds_the_paired_losses_per_source_and_pooled():
+    rows = [_paired_row("in_distribution", f"g{i}", True, i % 3 > 0) for i in range(9)]
+    paired = cf.paired_losses(rows, ["in_distribution"])
+    assert set(paired) == {"in_distribution", "pooled"}
+    assert (
+        paired["pooled"][cf.PAIRED_CONDITIONS[1]]
+        == paired["in_distribution"][cf.PAIRED_CONDITIONS[1]]
+    )
+    assert paired["pooled"][cf.PAIRED_CONDITIONS[0]] is None  # not in these rows
+    text = "\n".join(cf.paired_lines(paired))
+    assert "-33.3" in text and "3 lost, 0 gained" in text
