@@ -199,7 +199,7 @@ def main() -> None:
         with httpx.Client(timeout=120) as http:
             for n, cap in captures.items():
                 meta, depth = _meta(cap), _mm(cap)
-                first, _ = post_multipart(http, url, meta, depth)
+                first, first_body = post_multipart(http, url, meta, depth)
                 walls, labels = [], set()
                 stages: dict[str, list[float]] = {}
                 for _ in range(a.repeats):
@@ -218,6 +218,9 @@ def main() -> None:
                 entry.update({
                     "body_mb": round(depth.nbytes / 1e6, 1),
                     "first_request_ms": round(first, 1),
+                    # Where the first request's time went: the server's own stages, the rest
+                    # the transport and the multipart parse (compare the p50s).
+                    "first_request_server_ms": first_body["timings_ms"],
                     "multipart_client_ms": _pct(walls),
                     "binary_client_ms": _pct(binary),
                     "server_ms": {k: _pct(v) for k, v in stages.items()},
@@ -231,6 +234,12 @@ def main() -> None:
     write_report("scene_latency", report, markdown(report))
 
 
+def _first_server(c: dict) -> str:
+    """The first request's server total, or '?' for a report from before it was recorded."""
+    first = c.get("first_request_server_ms")
+    return f"{first['total']:.1f} ms" if first else "?"
+
+
 def markdown(r: dict) -> str:
     lines = ["# Latency on realistic scenes, over real HTTP", "",
              f"Measured by `{r['command']}` on {r['cores']} CPU cores ({r['cpu']}), bundle "
@@ -240,7 +249,8 @@ def markdown(r: dict) -> str:
              "region, a table beside the garment (`benchmarks/scene_latency.py`). The service "
              f"was ready {r.get('ready_after_s', '?')} s after start.", "",
              "| capture | body | server p50 / p90 / p99 ms | multipart client p50 / p90 / p99 | "
-             "binary (OIP) client p50 / p90 / p99 | first request | naive / ours (fusion) |",
+             "binary (OIP) client p50 / p90 / p99 | first request (its server time) | "
+             "naive / ours (fusion) |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
 
     def three(d: dict) -> str:
@@ -250,7 +260,8 @@ def markdown(r: dict) -> str:
         lines.append(
             f"| {name} {c['size']} | {c['body_mb']} MB | {three(c['server_ms']['total'])} | "
             f"{three(c['multipart_client_ms'])} | {three(c['binary_client_ms'])} | "
-            f"{c['first_request_ms']} ms | {c['naive_ms']} / {c['ours_ms']} ms = "
+            f"{c['first_request_ms']} ms ({_first_server(c)}) | "
+            f"{c['naive_ms']} / {c['ours_ms']} ms = "
             f"**{c['naive_over_ours']}x** |"
         )
     lines += ["", "Server stage medians (ms):", "",

@@ -309,6 +309,51 @@ def test_the_start_up_warm_up_runs_every_stage_of_a_classification(tiny_bundle):
     assert stages == {"segment", "support", "fuse", "sample_knn", "encode", "classify"}
 
 
+def test_the_full_size_warm_up_runs_a_robots_capture_through_every_stage(tiny_bundle):
+    from service.api.warm import FULL_SIZE, FULL_SIZE_VIEWS, warm_full_size
+    from service.bundle import load_bundle
+
+    assert (FULL_SIZE.width, FULL_SIZE.height, FULL_SIZE_VIEWS) == (640, 480, 36)
+    stages = set(warm_full_size(load_bundle(tiny_bundle, threads=1)).ms)
+    assert stages == {"decode", "segment", "support", "fuse", "sample_knn", "encode", "classify"}
+
+
+def test_the_full_size_pass_runs_when_asked_on_a_request_thread_before_ready(
+    tiny_bundle, monkeypatch
+):
+
+    from service.api import app as app_module
+
+    calls = []
+    real = app_module.warm_full_size
+
+    def recorded(bundle):
+        calls.append(threading.current_thread())
+        return real(bundle)
+
+    monkeypatch.setattr(app_module, "warm_full_size", recorded)
+    with TestClient(create_app(Settings(bundle_dir=tiny_bundle))) as c:
+        assert c.get("/v2/health/ready").status_code == 200
+    assert calls == []  # off by default
+    with TestClient(create_app(Settings(bundle_dir=tiny_bundle, warm_up_full_size=True))) as c:
+        assert c.get("/v2/health/ready").status_code == 200
+    assert len(calls) == 1 and calls[0] is not threading.main_thread()
+    assert calls[0].name.startswith("AnyIO worker thread")
+
+
+def test_a_failing_full_size_pass_leaves_the_service_unready(tiny_bundle, monkeypatch):
+    from service.api import app as app_module
+
+    def failing(bundle):
+        raise RuntimeError("no memory for a VGA capture")
+
+    monkeypatch.setattr(app_module, "warm_full_size", failing)
+    with TestClient(create_app(Settings(bundle_dir=tiny_bundle, warm_up_full_size=True))) as c:
+        r = c.get("/v2/health/ready")
+    assert r.status_code == 503
+    assert "no memory for a VGA capture" in r.text
+
+
 def _classify(client, capture, **extra):
     r = client.post(
         "/v1/classify",
