@@ -43,7 +43,8 @@ class Settings(BaseSettings):
     # writes, each chunk in a worker thread, for a temp folder on a disk slow enough to stall.
     upload_writes_in_place: bool = True
     # One capture of a robot's size through every stage on a request thread before ready
-    # (service.api.warm): a warm first VGA request on a machine whose memory is fresh, for about
-    # 37 MiB more resident memory in one start of two (the 600 MB budget's margin): off.
+    # (service.api.warm): a warm first VGA request on a machine whose memory is fresh, for up to
+    # 37 MiB more resident memory (in two starts of five, and in the soak's): past the 600 MB
+    # budget under 4 clients, so off.
     warm_up_full_size: bool = False
     log_level: str = "info"

@@ -4,7 +4,8 @@ A synthetic capture (an analytic sphere hanging below the gripper, four views of
 sent through decode, segmentation (of millimetres and of metres), support planes, fusion,
 sampling, neighbours, the encoder and the classifier before the service reports ready.
 
-A capture of a robot's size follows on a request thread: `service.api.warm`.
+Where `GARMENT_WARM_UP_FULL_SIZE` asks for it, a capture of a robot's size follows on a request
+thread (`service.api.warm`).
 """
 
 from __future__ import annotations

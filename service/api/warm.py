@@ -16,8 +16,8 @@ its in-process comparisons, then starts the service), the 36-view capture's clie
 
 Why it is off: the service's resident memory when ready, without the pass 490 MiB; with it
 and the trim about 490 in three starts of five and about 527 in the other two (smaps_rollup,
-MALLOC_ARENA_MAX=2). 4 clients for 1 min, without and with it in turn: RSS peak 551.6 against
-588.0 MiB (616 MB), past the 600 MB budget (reports/soak_4clients.json).
+MALLOC_ARENA_MAX=2). 4 clients for 1 min (`benchmarks/soak.py --clients 4 --minutes 1`),
+without and with it in turn: RSS peak 551.6 against 588.0 MiB (616 MB), past the 600 MB budget.
 """
 
 from __future__ import annotations
