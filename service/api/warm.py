@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import gc
 import tempfile
 import time
 from dataclasses import replace
 
 import numpy as np
+from starlette.formparsers import MultiPartParser
 
 from service.api.decode import DepthPart, decode_depth
 from service.bundle import Bundle
@@ -40,7 +40,6 @@ from service.warmup import sphere_capture
 # A robot's capture: 36 views of a VGA depth camera (a Kinect v1's intrinsics).
 FULL_SIZE = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
 FULL_SIZE_VIEWS = 36
-SPOOL_MAX_BYTES = 1024 * 1024  # Starlette's: a part past it is spooled to disk
 
 
 def warm_full_size(bundle: Bundle) -> Timings:
@@ -49,7 +48,6 @@ def warm_full_size(bundle: Bundle) -> Timings:
     (`release_free_memory`), once the pass's buffers are all free. Call it on a request thread.
     Returns the pass's stage times."""
     timings = _full_size_pass(bundle)
-    gc.collect()  # anything of the pass still in a cycle is freed before the trim
     release_free_memory()
     return timings
 
@@ -64,7 +62,8 @@ def _full_size_pass(bundle: Bundle) -> Timings:
                       T_world_gripper=np.tile(four.T_world_gripper, (repeat, 1, 1)))  # fmt: skip
     timings = Timings()
     t = time.perf_counter()
-    with tempfile.SpooledTemporaryFile(max_size=SPOOL_MAX_BYTES) as spool:
+    # Spooled as Starlette spools a part: to disk past its in-memory size.
+    with tempfile.SpooledTemporaryFile(max_size=MultiPartParser.spool_max_size) as spool:
         np.save(spool, np.round(capture.depth_m * 1000.0).astype(np.uint16))
         spool.seek(0)
         part = DepthPart(filename="depth.npy", data=spool.read())
