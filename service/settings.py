@@ -43,8 +43,11 @@ class Settings(BaseSettings):
     # writes, each chunk in a worker thread, for a temp folder on a disk slow enough to stall.
     upload_writes_in_place: bool = True
     # One capture of a robot's size through every stage on a request thread before ready
-    # (service.api.warm): a warm first VGA request on a machine whose memory is fresh, for up to
-    # 37 MiB more resident memory (in two starts of five, and in the soak's): past the 600 MB
-    # budget under 4 clients, so off.
-    warm_up_full_size: bool = False
+    # (service.api.warm): a warm first VGA request on a machine whose memory is fresh (the
+    # 36-view scene's first request 216-268 -> 157-199 ms, as fast as the second).
+    warm_up_full_size: bool = True
+    # After the warm-up, the libraries' pages that only start-up used (LLVM's, most of
+    # open3d's) dropped from the process (service.api.warm.release_start_up_pages): with the
+    # full-size pass, the 4-client peak 653-670 -> 523-534 MiB.
+    release_start_up_pages: bool = True
     log_level: str = "info"

@@ -18,7 +18,7 @@ from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, RequestRecordMiddleware
 from service.api.openapi import install_openapi
 from service.api.uploads import write_uploads_in_place
-from service.api.warm import warm_full_size
+from service.api.warm import release_start_up_pages, warm_full_size
 from service.bundle import load_bundle
 from service.errors import BundleError
 from service.runtime import hold_blas_to_one_thread
@@ -60,7 +60,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             try:
                 timings = warm_up(bundle)  # before ready: no robot pays for a cold start
                 if settings.warm_up_full_size:  # a robot's size, on a request thread (api.warm)
-                    await run_in_threadpool(warm_full_size, bundle)
+                    await run_in_threadpool(warm_full_size, bundle,
+                                            settings.release_start_up_pages)  # fmt: skip
+                elif settings.release_start_up_pages:
+                    release_start_up_pages()
+                    timings = warm_up(bundle)  # what a request uses mapped again
             except Exception as exc:  # a bundle that cannot classify must not report ready
                 state.error = f"the warm-up classification failed: {exc}"
                 log.exception("warm-up failed, the service stays unready")

@@ -1,6 +1,8 @@
-"""A capture of a robot's size through a request's steps once, before the service is ready.
+"""A capture of a robot's size through a request's steps before the service is ready, and the
+start-up's memory handed back.
 
-Off by default; `GARMENT_WARM_UP_FULL_SIZE=true` turns it on (`Settings.warm_up_full_size`).
+On by default; `GARMENT_WARM_UP_FULL_SIZE=false` turns the pass off, and
+`GARMENT_RELEASE_START_UP_PAGES=false` keeps the libraries' start-up pages (`Settings`).
 
 `service.warmup` compiles and loads every stage on a small capture. But a service started on a
 machine whose memory nobody had touched yet still paid on its first VGA request: each page of
@@ -14,19 +16,29 @@ its in-process comparisons, then starts the service), the 36-view capture's clie
 - with it on a request thread (as the lifespan runs it): 216, 246, 277 and 153 ms; with the
   heap's free pages handed back after it (`release_free_memory`, as now), 204 and 328 ms.
 
-Why it is off: the service's resident memory when ready, without the pass 490 MiB; with it
-and the trim about 490 in three starts of five and about 527 in the other two (smaps_rollup,
-MALLOC_ARENA_MAX=2). 4 clients for 1 min (`benchmarks/soak.py --clients 4 --minutes 1`),
-without and with it in turn: RSS peak 551.6 against 588.0 MiB (616 MB), past the 600 MB budget.
+The pass costs memory (up to 37 MiB more resident when ready, the sixteenth session's
+measurement), and was off until the libraries' start-up pages were dropped after it
+(`release_start_up_pages`), which more than pays for it. The two together against neither,
+started in turn (2026-12-21, this machine's kernel 6.18; MALLOC_ARENA_MAX=2):
+
+- `benchmarks/soak.py --clients 4 --minutes 1`, twice each: RSS when ready 589 / 588 ->
+  472 / 441 MiB, peak 670 / 653 -> **523 / 534 MiB**; 6.32 / 10.73 -> 7.70 / 11.07 answered a
+  second (the machine's speed moved between the rounds);
+- the 36-view scene capture posted first and second after start, three starts each: first
+  request 268 / 216 / 229 ms -> 164 / 157 / 199 (server 178 / 155 / 167 -> 123 / 111 / 134),
+  each as fast as the second request after it (156 / 124 / 204).
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
+import re
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from starlette.formparsers import MultiPartParser
@@ -42,13 +54,22 @@ FULL_SIZE = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height
 FULL_SIZE_VIEWS = 36
 
 
-def warm_full_size(bundle: Bundle) -> Timings:
+def warm_full_size(bundle: Bundle, release_pages: bool = True) -> Timings:
     """36 VGA frames of uint16 millimetres as one .npy, spooled to disk as Starlette spools a
     part, read back, decoded, fused and classified; then the heap's free pages handed back
     (`release_free_memory`), once the pass's buffers are all free. Call it on a request thread.
-    Returns the pass's stage times."""
+
+    release_pages : then also drop the libraries' start-up pages from the process
+        (`release_start_up_pages`) and run the pass once more, so that the pages a request
+        uses are mapped again before ready and those only start-up used are not.
+
+    Returns the (last) pass's stage times."""
     timings = _full_size_pass(bundle)
     release_free_memory()
+    if release_pages:
+        release_start_up_pages()
+        timings = _full_size_pass(bundle)
+        release_free_memory()
     return timings
 
 
@@ -88,3 +109,72 @@ def release_free_memory() -> bool:
     trim.argtypes = [ctypes.c_size_t]
     trim(0)
     return True
+
+
+MADV_DONTNEED = 4  # Linux's value (asm-generic/mman-common.h), on every architecture it runs
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """One mapping of /proc/self/smaps: its address range, permissions, path and page counts."""
+
+    start: int
+    end: int
+    permissions: str
+    inode: int
+    path: str
+    kib: dict[str, int]
+
+    @property
+    def clean_file_pages(self) -> bool:
+        """Read-only pages of a regular file that the process never wrote to: each is the file's
+        own page in the page cache, so unmapped it reads back the same from the file."""
+        return (self.inode != 0 and self.path.startswith("/") and not self.path.startswith("/dev/")
+                and not self.path.endswith("(deleted)") and "w" not in self.permissions
+                and self.kib.get("Anonymous", 1) == 0 and self.kib.get("Private_Dirty", 1) == 0
+                and self.kib.get("Rss", 0) > 0)  # fmt: skip
+
+
+_HEADER = re.compile(r"^([0-9a-f]+)-([0-9a-f]+) (\S+) \S+ \S+ (\d+)\s*(.*)$")
+
+
+def smaps_mappings(text: str) -> list[Mapping]:
+    """The mappings of a /proc/<pid>/smaps text, with their kB fields (Rss, Anonymous, ...)."""
+    mappings: list[Mapping] = []
+    for line in text.splitlines():
+        header = _HEADER.match(line)
+        if header:
+            start, end, permissions, inode, path = header.groups()
+            mappings.append(Mapping(int(start, 16), int(end, 16), permissions, int(inode),
+                                    path.strip(), {}))  # fmt: skip
+        elif mappings and line.endswith(" kB"):
+            name, _, value = line.partition(":")
+            mappings[-1].kib[name] = int(value.split()[0])
+    return mappings
+
+
+def release_start_up_pages(smaps: str = "/proc/self/smaps") -> int:
+    """Drop from the process the pages of its libraries' code and read-only data that are still
+    the files' own (`Mapping.clean_file_pages`), with madvise(MADV_DONTNEED); returns the MiB
+    dropped (0 where there is no /proc or no madvise).
+
+    Importing numba maps nearly all of LLVM's library (96 of its 109 MiB, read ahead in large
+    pieces by the kernel), and open3d's nearly all of its own (108 MiB); the service then runs
+    a small part of either. A dropped page stays in the page cache, and one the process touches
+    again is mapped back on a minor fault, the same bytes; a page the process wrote to (data,
+    relocations) is never dropped. In process, after the full-size pass: resident 594 MiB,
+    395 after this, 443 after one more pass had mapped back what a request uses."""
+    try:
+        text = Path(smaps).read_text()
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        madvise = libc.madvise
+    except (OSError, AttributeError):
+        return 0
+    madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    madvise.restype = ctypes.c_int
+    dropped = 0
+    for m in smaps_mappings(text):
+        released = m.clean_file_pages and os.path.isfile(m.path)
+        if released and madvise(m.start, m.end - m.start, MADV_DONTNEED) == 0:
+            dropped += m.kib["Rss"]
+    return dropped // 1024

@@ -318,33 +318,65 @@ def test_the_full_size_warm_up_runs_a_robots_capture_through_every_stage(tiny_bu
     assert stages == {"decode", "segment", "support", "fuse", "sample_knn", "encode", "classify"}
 
 
-def test_the_full_size_pass_runs_when_asked_on_a_request_thread_before_ready(
+def test_the_full_size_pass_runs_by_default_on_a_request_thread_before_ready(
     tiny_bundle, monkeypatch
 ):
 
     from service.api import app as app_module
 
     calls = []
+    released = []
     real = app_module.warm_full_size
 
-    def recorded(bundle):
-        calls.append(threading.current_thread())
-        return real(bundle)
+    def recorded(bundle, release_pages):
+        calls.append((threading.current_thread(), release_pages))
+        return real(bundle, release_pages)
+
+    def release():
+        released.append(threading.current_thread())
+        return 0
 
     monkeypatch.setattr(app_module, "warm_full_size", recorded)
+    monkeypatch.setattr(app_module, "release_start_up_pages", release)
     with TestClient(create_app(Settings(bundle_dir=tiny_bundle))) as c:
         assert c.get("/v2/health/ready").status_code == 200
-    assert calls == []  # off by default
-    with TestClient(create_app(Settings(bundle_dir=tiny_bundle, warm_up_full_size=True))) as c:
+    assert len(calls) == 1 and calls[0][0] is not threading.main_thread()
+    assert calls[0][0].name.startswith("AnyIO worker thread") and calls[0][1] is True
+    assert released == []  # the full-size pass releases the pages itself (api.warm)
+    calls.clear()
+    off = Settings(bundle_dir=tiny_bundle, warm_up_full_size=False)
+    with TestClient(create_app(off)) as c:
         assert c.get("/v2/health/ready").status_code == 200
-    assert len(calls) == 1 and calls[0] is not threading.main_thread()
-    assert calls[0].name.startswith("AnyIO worker thread")
+    assert calls == [] and len(released) == 1  # the small warm-up still releases them
+    released.clear()
+    neither = Settings(bundle_dir=tiny_bundle, warm_up_full_size=False,
+                       release_start_up_pages=False)  # fmt: skip
+    with TestClient(create_app(neither)) as c:
+        assert c.get("/v2/health/ready").status_code == 200
+    assert calls == [] and released == []
+
+
+def test_the_full_size_pass_releases_the_start_up_pages_then_runs_again(tiny_bundle, monkeypatch):
+    from service.api import warm
+    from service.bundle import load_bundle
+
+    order = []
+    real_pass = warm._full_size_pass
+    monkeypatch.setattr(warm, "_full_size_pass", lambda b: order.append("pass") or real_pass(b))
+    monkeypatch.setattr(warm, "release_start_up_pages", lambda: order.append("release") or 0)
+    monkeypatch.setattr(warm, "release_free_memory", lambda: order.append("trim") or True)
+    bundle = load_bundle(tiny_bundle, threads=1)
+    warm.warm_full_size(bundle)
+    assert order == ["pass", "trim", "release", "pass", "trim"]
+    order.clear()
+    warm.warm_full_size(bundle, release_pages=False)
+    assert order == ["pass", "trim"]
 
 
 def test_a_failing_full_size_pass_leaves_the_service_unready(tiny_bundle, monkeypatch):
     from service.api import app as app_module
 
-    def failing(bundle):
+    def failing(bundle, release_pages):
         raise RuntimeError("no memory for a VGA capture")
 
     monkeypatch.setattr(app_module, "warm_full_size", failing)
