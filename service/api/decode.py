@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import struct
 import tokenize
 import zipfile
 import zlib
@@ -43,10 +44,15 @@ class DepthPart:
     data: bytes
 
 
-def _check_npy_header(data: bytes, what: str) -> tuple[tuple[int, ...], bool, np.dtype, int]:
+def _check_npy_header(
+    data: bytes | np.ndarray, what: str
+) -> tuple[tuple[int, ...], bool, np.dtype, int]:
     """Refuse an .npy whose header promises more bytes than the part holds, before any array
-    of that size is allocated; else its (shape, Fortran order, dtype, data offset)."""
-    buf = io.BytesIO(data)
+    of that size is allocated; else its (shape, Fortran order, dtype, data offset). `data` is
+    bytes, or a uint8 buffer (an inflated .npz member)."""
+    # BytesIO shares a bytes object; any other buffer it would copy whole, so only its head.
+    head = data if isinstance(data, bytes) else data[:NPY_HEADER_MAX].tobytes()
+    buf = io.BytesIO(head)
     try:
         version = np.lib.format.read_magic(buf)
         read = (
@@ -68,7 +74,7 @@ def _check_npy_header(data: bytes, what: str) -> tuple[tuple[int, ...], bool, np
     return tuple(int(n) for n in shape), bool(fortran_order), dtype, buf.tell()
 
 
-def _load_npy(data: bytes, what: str = ".npy depth part") -> np.ndarray:
+def _load_npy(data: bytes | np.ndarray, what: str = ".npy depth part") -> np.ndarray:
     """The array, read in place from the part's bytes (no copy; read-only): what `np.load`
     gives, without a second copy of a stack of tens of megabytes."""
     shape, fortran_order, dtype, offset = _check_npy_header(data, what)
@@ -84,6 +90,55 @@ _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib
                NotImplementedError, RuntimeError, ValueError)  # fmt: skip
 
 
+_LOCAL_HEADER = struct.Struct("<4s22xHH")  # signature ... file name length, extra field length
+_INFLATE_STEP = 1 << 18  # bytes of a deflate stream inflated a call
+NPY_HEADER_MAX = 1 << 20  # the .npy header of a buffer that is not bytes is read from this much
+
+
+def _member(zf: zipfile.ZipFile, data: bytes, name: str) -> bytes | np.ndarray:
+    """The member `name` of the archive `data`, with the bytes `zf.read(name)` gives. A deflated
+    member is inflated into one read-only buffer of the size the archive states, its CRC-32
+    checked as it comes, instead of zipfile's chunks joined (the sample capture's 22 MB: 70-97
+    -> about 45 ms). Never more than one byte past the stated size is inflated; a member whose
+    stream ends before or goes on past it, or whose CRC differs, is refused, as zipfile
+    refuses it."""
+    info = zf.getinfo(name)
+    if info.compress_type != zipfile.ZIP_DEFLATED or info.flag_bits & 0x1:  # stored, encrypted
+        return zf.read(name)
+    view = memoryview(data)
+    header = bytes(view[info.header_offset : info.header_offset + _LOCAL_HEADER.size])
+    if len(header) < _LOCAL_HEADER.size:
+        raise zipfile.BadZipFile(f"{name}: truncated local header")
+    signature, name_length, extra_length = _LOCAL_HEADER.unpack(header)
+    if signature != ZIP_MAGIC:
+        raise zipfile.BadZipFile(f"{name}: bad local header signature")
+    start = info.header_offset + _LOCAL_HEADER.size + name_length + extra_length
+    stream = view[start : start + info.compress_size]
+    size = info.file_size
+    out = np.empty(size, np.uint8)
+    inflater = zlib.decompressobj(-zlib.MAX_WBITS)
+    at = fed = crc = 0
+    # In pieces of the stream, each inflated at most to one byte past what is left: the output
+    # is bounded whatever the stream holds (deflate reaches 1032:1), and written in place.
+    while not inflater.eof and (fed < len(stream) or inflater.unconsumed_tail):
+        if inflater.unconsumed_tail:
+            piece = inflater.decompress(inflater.unconsumed_tail, size - at + 1)
+        else:
+            piece = inflater.decompress(stream[fed : fed + _INFLATE_STEP], size - at + 1)
+            fed += _INFLATE_STEP
+        if at + len(piece) > size:
+            break
+        out[at : at + len(piece)] = np.frombuffer(piece, np.uint8)
+        crc = zlib.crc32(piece, crc)
+        at += len(piece)
+    if at != size or not inflater.eof:
+        raise zipfile.BadZipFile(f"{name}: its deflate stream does not hold {size} bytes")
+    if crc != info.CRC:
+        raise zipfile.BadZipFile(f"Bad CRC-32 for file {name!r}")
+    out.flags.writeable = False  # as zipfile's bytes: a request's stack is read-only
+    return out
+
+
 def _load_npz(data: bytes) -> np.ndarray:
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
@@ -91,7 +146,7 @@ def _load_npz(data: bytes) -> np.ndarray:
             names = {i.filename.removesuffix(".npy"): i.filename for i in infos}
             oversized = sum(i.file_size for i in infos) > MAX_DECODED_BYTES
             key = "depth" if "depth" in names else next(iter(names)) if len(names) == 1 else None
-            member = zf.read(names[key]) if key is not None and not oversized else b""
+            member = _member(zf, data, names[key]) if key is not None and not oversized else b""
     except _ZIP_ERRORS as exc:
         raise InvalidCapture(f"the .npz depth part is not a valid zip archive: {exc}") from exc
     if oversized:
