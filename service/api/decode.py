@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import io
 import json
+import mmap
+import os
 import struct
 import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar, cast
 
 import numpy as np
 from PIL import Image
@@ -38,20 +40,51 @@ M = TypeVar("M", bound=BaseModel)
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
+# A part's contents: its bytes, or its spool file mapped read-only (`spooled_contents`).
+Contents = bytes | mmap.mmap
+
+
 @dataclass(frozen=True)
 class DepthPart:
     filename: str
-    data: bytes
+    data: Contents
+
+
+MAP_FROM_BYTES = 1 << 20  # a part spooled to disk and at least this large is mapped, not read
+
+
+def spooled_contents(file: IO[bytes]) -> Contents:
+    """A multipart part's contents from its spool (a `SpooledTemporaryFile` as Starlette makes
+    it, positioned at its start): a part that went to disk is mapped read-only, so its pages
+    come from the page cache as the pipeline reads them, instead of being copied into a fresh
+    buffer first. A 55 MB part (90 VGA views) is read in 49 ms, each of its pages faulted into
+    new memory, and mapped in 3 (measured with a pass over it). The mapping holds its own file
+    descriptor: it stays valid after the spool is closed, until its last array is freed. A
+    part held in memory, or a file that cannot be mapped, is read as it was."""
+    rolled = getattr(file, "_rolled", None)  # SpooledTemporaryFile's: on disk
+    if rolled:
+        try:
+            fd = file.fileno()
+            if os.fstat(fd).st_size - file.tell() >= MAP_FROM_BYTES and file.tell() == 0:
+                return mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError, io.UnsupportedOperation):
+            pass
+    return file.read()
 
 
 def _check_npy_header(
-    data: bytes | np.ndarray, what: str
+    data: Contents | np.ndarray, what: str
 ) -> tuple[tuple[int, ...], bool, np.dtype, int]:
     """Refuse an .npy whose header promises more bytes than the part holds, before any array
     of that size is allocated; else its (shape, Fortran order, dtype, data offset). `data` is
-    bytes, or a uint8 buffer (an inflated .npz member)."""
+    bytes, a mapped spool, or a uint8 buffer (an inflated .npz member)."""
     # BytesIO shares a bytes object; any other buffer it would copy whole, so only its head.
-    head = data if isinstance(data, bytes) else data[:NPY_HEADER_MAX].tobytes()
+    if isinstance(data, bytes):
+        head = data
+    elif isinstance(data, np.ndarray):
+        head = data[:NPY_HEADER_MAX].tobytes()
+    else:
+        head = data[:NPY_HEADER_MAX]
     buf = io.BytesIO(head)
     try:
         version = np.lib.format.read_magic(buf)
@@ -74,7 +107,7 @@ def _check_npy_header(
     return tuple(int(n) for n in shape), bool(fortran_order), dtype, buf.tell()
 
 
-def _load_npy(data: bytes | np.ndarray, what: str = ".npy depth part") -> np.ndarray:
+def _load_npy(data: Contents | np.ndarray, what: str = ".npy depth part") -> np.ndarray:
     """The array, read in place from the part's bytes (no copy; read-only): what `np.load`
     gives, without a second copy of a stack of tens of megabytes."""
     shape, fortran_order, dtype, offset = _check_npy_header(data, what)
@@ -95,16 +128,24 @@ _INFLATE_STEP = 1 << 18  # bytes of a deflate stream inflated a call
 NPY_HEADER_MAX = 1 << 20  # the .npy header of a buffer that is not bytes is read from this much
 
 
-def _member(zf: zipfile.ZipFile, data: bytes, name: str) -> bytes | np.ndarray:
-    """The member `name` of the archive `data`, with the bytes `zf.read(name)` gives. A deflated
-    member is inflated into one read-only buffer of the size the archive states, its CRC-32
-    checked as it comes, instead of zipfile's chunks joined (the sample capture's 22 MB: 70-97
-    -> about 45 ms). Never more than one byte past the stated size is inflated; a member whose
-    stream ends before or goes on past it, or whose CRC differs, is refused, as zipfile
-    refuses it."""
+def _member(zf: zipfile.ZipFile, data: Contents, name: str) -> bytes | np.ndarray:
+    """The member `name` of the archive `data`, with the bytes `zf.read(name)` gives, read-only.
+
+    - deflated (`np.savez_compressed`): inflated into one buffer of the size the archive
+      states, its CRC-32 checked as it comes, instead of zipfile's chunks joined (the sample
+      capture's 22 MB: 70-97 -> about 45 ms). Never more than one byte past the stated size is
+      inflated; a stream that ends before it or goes on past it is refused;
+    - stored (`np.savez`): the member's bytes where they lie, its CRC-32 checked;
+    - anything else: zipfile's own reader.
+
+    A member whose CRC differs is refused, as zipfile refuses it."""
     info = zf.getinfo(name)
-    if info.compress_type != zipfile.ZIP_DEFLATED or info.flag_bits & 0x1:  # stored, encrypted
-        return zf.read(name)
+    kind = info.compress_type
+    if kind not in (zipfile.ZIP_DEFLATED, zipfile.ZIP_STORED) or info.flag_bits & 0x1:
+        # bzip2, lzma or encrypted: zipfile's own reader, which cannot read from a mapping
+        if isinstance(data, bytes):
+            return zf.read(name)
+        return zipfile.ZipFile(io.BytesIO(bytes(data))).read(name)
     view = memoryview(data)
     header = bytes(view[info.header_offset : info.header_offset + _LOCAL_HEADER.size])
     if len(header) < _LOCAL_HEADER.size:
@@ -114,6 +155,12 @@ def _member(zf: zipfile.ZipFile, data: bytes, name: str) -> bytes | np.ndarray:
         raise zipfile.BadZipFile(f"{name}: bad local header signature")
     start = info.header_offset + _LOCAL_HEADER.size + name_length + extra_length
     stream = view[start : start + info.compress_size]
+    if kind == zipfile.ZIP_STORED:  # the member's bytes in place, read-only
+        if len(stream) != info.file_size or info.compress_size != info.file_size:
+            raise zipfile.BadZipFile(f"{name}: truncated stored member")
+        if zlib.crc32(stream) != info.CRC:
+            raise zipfile.BadZipFile(f"Bad CRC-32 for file {name!r}")
+        return np.frombuffer(stream, np.uint8)
     size = info.file_size
     out = np.empty(size, np.uint8)
     inflater = zlib.decompressobj(-zlib.MAX_WBITS)
@@ -139,9 +186,11 @@ def _member(zf: zipfile.ZipFile, data: bytes, name: str) -> bytes | np.ndarray:
     return out
 
 
-def _load_npz(data: bytes) -> np.ndarray:
+def _load_npz(data: Contents) -> np.ndarray:
     try:
-        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        # A mapped spool is read as a file in place (mmap seeks, tells and reads).
+        source = io.BytesIO(data) if isinstance(data, bytes) else cast(IO[bytes], data)
+        with zipfile.ZipFile(source) as zf:
             infos = zf.infolist()
             names = {i.filename.removesuffix(".npy"): i.filename for i in infos}
             oversized = sum(i.file_size for i in infos) > MAX_DECODED_BYTES
@@ -156,7 +205,7 @@ def _load_npz(data: bytes) -> np.ndarray:
     return _load_npy(member, f".npz member {key!r}")
 
 
-def _load_png(data: bytes, name: str) -> np.ndarray:
+def _load_png(data: Contents, name: str) -> np.ndarray:
     try:
         with Image.open(io.BytesIO(data)) as img:
             if max(img.size) > MAX_PNG_SIDE:
@@ -335,7 +384,8 @@ def decode_points(part: DepthPart) -> np.ndarray:
     if head.startswith(NPY_MAGIC):
         points = _load_npy(part.data, ".npy points part")
     elif head.startswith(b"ply") or head.lstrip().startswith((b"# .PCD", b"VERSION", b"FIELDS")):
-        points = _load_with_open3d(part.data, ".ply" if head.startswith(b"ply") else ".pcd")
+        data = part.data if isinstance(part.data, bytes) else bytes(part.data)
+        points = _load_with_open3d(data, ".ply" if head.startswith(b"ply") else ".pcd")
     else:
         raise UnsupportedMedia(f"points part {part.filename!r} is neither .npy, PLY nor PCD.")
     if points.ndim != 2 or points.shape[1] != 3:

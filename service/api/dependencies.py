@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 from fastapi import Depends, File, Form, Request, UploadFile
 
-from service.api.decode import MAX_META_BYTES, DepthPart
+from service.api.decode import MAX_META_BYTES, DepthPart, spooled_contents
 from service.bundle import Bundle
 from service.errors import NotReady, Overloaded
 from service.pipeline.refine import RefineReport, RefineSettings
@@ -89,9 +89,9 @@ def read_parts(
     meta: str | UploadFile, depth: list[UploadFile]
 ) -> tuple[str | bytes, list[DepthPart]]:
     """The meta text (at most one byte past its cap, for the decoder to refuse) and the
-    depth parts' bytes."""
+    depth parts' contents (a part spooled to disk mapped, `decode.spooled_contents`)."""
     raw = meta if isinstance(meta, str) else meta.file.read(MAX_META_BYTES + 1)
-    return raw, [DepthPart(filename=f.filename or "depth", data=f.file.read()) for f in depth]
+    return raw, [DepthPart(f.filename or "depth", spooled_contents(f.file)) for f in depth]
 
 
 def refinement(request: Request, asked: bool | None) -> tuple[RefineSettings | None, RefineReport]:

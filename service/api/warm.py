@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from starlette.formparsers import MultiPartParser
 
-from service.api.decode import DepthPart, decode_depth
+from service.api.decode import DepthPart, decode_depth, spooled_contents
 from service.bundle import Bundle
 from service.pipeline.capture import Intrinsics
 from service.pipeline.flow import Timings, classify_cloud, fuse_capture
@@ -87,8 +87,8 @@ def _full_size_pass(bundle: Bundle) -> Timings:
     with tempfile.SpooledTemporaryFile(max_size=MultiPartParser.spool_max_size) as spool:
         np.save(spool, np.round(capture.depth_m * 1000.0).astype(np.uint16))
         spool.seek(0)
-        part = DepthPart(filename="depth.npy", data=spool.read())
-    millimetres = decode_depth([part], "mm")
+        part = DepthPart("depth.npy", spooled_contents(spool))  # mapped, as a request's
+        millimetres = decode_depth([part], "mm")
     timings.stage("decode", t)
     points = fuse_capture(replace(capture, depth=millimetres), bundle.preprocessing,
                           timings=timings)  # fmt: skip

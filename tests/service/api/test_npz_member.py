@@ -1,11 +1,14 @@
+import contextlib
 import io
+import mmap
 import struct
+import tempfile
 import zipfile
 
 import numpy as np
 import pytest
 
-from service.api.decode import DepthPart, _member, decode_depth
+from service.api.decode import DepthPart, _member, decode_depth, spooled_contents
 from service.errors import InvalidCapture
 
 
@@ -89,3 +92,50 @@ def test_a_truncated_archive_is_invalid_capture():
     cut = data[:40] + data[-200:]  # the central directory kept, the member's data gone
     with pytest.raises(InvalidCapture):
         decode_depth([DepthPart("d.npz", cut)], "mm")
+
+
+@contextlib.contextmanager
+def _spool(write, max_size: int = 1 << 20):
+    with tempfile.SpooledTemporaryFile(max_size=max_size) as spool:
+        write(spool)
+        spool.seek(0)
+        yield spool
+
+
+STACK = np.random.default_rng(7).integers(0, 4000, (12, 120, 160)).astype(np.uint16)  # 460 kB
+
+
+@pytest.mark.parametrize(
+    "write",
+    [
+        lambda f: np.save(f, np.tile(STACK, (3, 1, 1))),
+        lambda f: np.savez_compressed(f, depth=np.tile(STACK, (3, 1, 1))),
+        lambda f: np.savez(f, depth=np.tile(STACK, (3, 1, 1))),
+    ],
+    ids=["npy", "npz", "npz-stored"],
+)
+def test_a_part_spooled_to_disk_is_mapped_and_decodes_as_its_bytes(write):
+    with _spool(write) as spool:
+        contents = spooled_contents(spool)
+        assert isinstance(contents, mmap.mmap)
+        spool.seek(0)
+        read = spool.read()
+    # The spool is closed: the mapping holds its own descriptor.
+    mapped = decode_depth([DepthPart("d", contents)], "mm")
+    assert np.array_equal(mapped, decode_depth([DepthPart("d", read)], "mm"))
+    assert np.array_equal(mapped, np.tile(STACK, (3, 1, 1))) and not mapped.flags.writeable
+
+
+def test_a_part_in_memory_or_small_is_read_as_bytes():
+    with _spool(lambda f: np.save(f, STACK), max_size=1 << 24) as in_memory:
+        assert isinstance(spooled_contents(in_memory), bytes)
+    with _spool(lambda f: np.save(f, STACK[:2]), max_size=1024) as small:  # on disk, < 1 MB
+        assert small._rolled and isinstance(spooled_contents(small), bytes)
+
+
+def test_a_mapped_npz_with_a_bad_crc_is_invalid_capture():
+    data = _npz(np.tile(STACK, (3, 1, 1)), compressed=False)
+    zf = zipfile.ZipFile(io.BytesIO(data))
+    bad = _restated(data, "crc", zf.getinfo("depth.npy").CRC ^ 1)
+    with _spool(lambda f: f.write(bad)) as spool, pytest.raises(InvalidCapture, match="zip"):
+        decode_depth([DepthPart("d.npz", spooled_contents(spool))], "mm")
