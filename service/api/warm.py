@@ -132,6 +132,7 @@ class Mapping:
         return (self.inode != 0 and self.path.startswith("/") and not self.path.startswith("/dev/")
                 and not self.path.endswith("(deleted)") and "w" not in self.permissions
                 and self.kib.get("Anonymous", 1) == 0 and self.kib.get("Private_Dirty", 1) == 0
+                and self.kib.get("Swap", 1) == 0  # a written page may be in swap, not resident
                 and self.kib.get("Rss", 0) > 0)  # fmt: skip
 
 

@@ -12,51 +12,72 @@ Size:               3476 kB
 Rss:                3476 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 VmFlags: rd mr mw me sd
 7f00aa365000-7f00af394000 r-xp 00365000 fe:00 5350967                    /venv/lib/libllvmlite.so
 Size:              82108 kB
 Rss:               75564 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00af394000-7f00af395000 r-xp 00365000 fe:00 5350967                    /venv/lib/lib with space.so
 Rss:                   4 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00b0000000-7f00b01c5000 r--p 09677000 fe:00 5350967                    /venv/lib/libllvmlite.so
 Rss:                1792 kB
 Private_Dirty:      1792 kB
 Anonymous:          1792 kB
+Swap:                  0 kB
 7f00b01c5000-7f00b01ee000 rw-p 0983c000 fe:00 5350967                    /venv/lib/libllvmlite.so
 Rss:                 156 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00b1000000-7f00b2000000 r-xp 00000000 fe:00 5350968                    /venv/lib/unused.so
 Rss:                   0 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00b3000000-7f00b4000000 r--p 00000000 00:01 12                         /dev/zero
 Rss:                  16 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00b5000000-7f00b6000000 r--p 00000000 fe:00 5350969                    /tmp/gone.so (deleted)
 Rss:                  16 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 7f00b7000000-7f00b8000000 rw-p 00000000 00:00 0                          [heap]
 Rss:               84000 kB
 Private_Dirty:     84000 kB
 Anonymous:         84000 kB
+Swap:                  0 kB
+7f00bb000000-7f00bc000000 r--p 00000000 fe:00 5350970                    /venv/lib/swapped.so
+Rss:                  16 kB
+Private_Dirty:         0 kB
+Anonymous:             0 kB
+Swap:                  8 kB
 7f00b9000000-7f00ba000000 r--p 00000000 00:00 0
 Rss:                  64 kB
 Private_Dirty:         0 kB
 Anonymous:             0 kB
+Swap:                  0 kB
 """
 
 
 def test_only_read_only_file_pages_the_process_never_wrote_are_released():
     mappings = smaps_mappings(SMAPS)
-    assert len(mappings) == 10
-    assert mappings[1].kib == {"Size": 82108, "Rss": 75564, "Private_Dirty": 0, "Anonymous": 0}
+    assert len(mappings) == 11
+    assert mappings[1].kib == {
+        "Size": 82108,
+        "Rss": 75564,
+        "Private_Dirty": 0,
+        "Anonymous": 0,
+        "Swap": 0,
+    }
     assert mappings[2].path == "/venv/lib/lib with space.so"
     released = [(m.permissions, m.path) for m in mappings if m.clean_file_pages]
     assert released == [
@@ -64,7 +85,7 @@ def test_only_read_only_file_pages_the_process_never_wrote_are_released():
         ("r-xp", "/venv/lib/libllvmlite.so"),
         ("r-xp", "/venv/lib/lib with space.so"),
     ]  # not: relocated data (written), writable data, nothing resident, a device, a deleted
-    # file, the heap, an anonymous mapping
+    # file, the heap, pages in swap (written once), an anonymous mapping
 
 
 def test_a_mapping_whose_page_counts_are_missing_is_kept():
