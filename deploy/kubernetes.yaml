@@ -36,11 +36,12 @@ spec:
             - {name: tmp, mountPath: /tmp}
           resources:
             # Memory from the measured RSS (benchmarks/soak.py, one worker slot): 10 clients for
-            # 5 min, at most 608 MiB after the warm-up, peak 608 (reports/soak.json); 4 clients
-            # for 2 min, peak 602 (reports/soak_4clients.json). With GARMENT_MAX_CONCURRENT_
-            # REQUESTS=2 the peak was 688-701 MiB. The limit leaves 2.1x the peak.
+            # 5 min, at most 419 MiB after the warm-up, peak 419 (reports/soak.json); 4 clients
+            # for 2 min, peak 412 (reports/soak_4clients.json); the service drops its libraries'
+            # start-up pages after the warm-up (GARMENT_RELEASE_START_UP_PAGES). The request
+            # keeps 1.8x the peak for kernels that map more of a library; the limit 2.4x.
             requests: {cpu: "2", memory: 768Mi}
-            limits: {cpu: "2", memory: 1280Mi}
+            limits: {cpu: "2", memory: 1024Mi}
           livenessProbe:
             httpGet: {path: /v2/health/live, port: 8000}
           readinessProbe:
