@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import logging
 import os
 import re
 import tempfile
@@ -48,6 +49,8 @@ from service.bundle import Bundle
 from service.pipeline.capture import Intrinsics
 from service.pipeline.flow import Timings, classify_cloud, fuse_capture
 from service.warmup import sphere_capture
+
+log = logging.getLogger(__name__)
 
 # A robot's capture: 36 views of a VGA depth camera (a Kinect v1's intrinsics).
 FULL_SIZE = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
@@ -178,4 +181,5 @@ def release_start_up_pages(smaps: str = "/proc/self/smaps") -> int:
         released = m.clean_file_pages and os.path.isfile(m.path)
         if released and madvise(m.start, m.end - m.start, MADV_DONTNEED) == 0:
             dropped += m.kib["Rss"]
+    log.info("%d MiB of the libraries' start-up pages dropped from the process", dropped // 1024)
     return dropped // 1024

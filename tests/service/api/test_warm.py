@@ -133,3 +133,13 @@ def test_released_pages_read_back_the_same_and_the_process_holds_fewer():
 
 def test_without_proc_nothing_is_released(tmp_path):
     assert release_start_up_pages(str(tmp_path / "no-smaps")) == 0
+
+
+def test_mappings_of_files_that_are_not_there_are_skipped_and_the_release_is_logged(
+    tmp_path, caplog
+):
+    smaps = tmp_path / "smaps"
+    smaps.write_text(SMAPS)  # its paths name no file on this machine: nothing is asked of madvise
+    with caplog.at_level("INFO", logger="service.api.warm"):
+        assert release_start_up_pages(str(smaps)) == 0
+    assert "0 MiB of the libraries' start-up pages dropped" in caplog.text
