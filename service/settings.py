@@ -44,7 +44,8 @@ class Settings(BaseSettings):
     upload_writes_in_place: bool = True
     # One capture of a robot's size through every stage on a request thread before ready
     # (service.api.warm): a warm first VGA request on a machine whose memory is fresh (the
-    # 36-view scene's first request 216-268 -> 157-199 ms, as fast as the second).
+    # 36-view scene's first request 216-268 -> 157-199 ms, as fast as the second), and a heap
+    # that later requests reuse instead of faulting in (their server p50 128.2 -> 96.8 ms).
     warm_up_full_size: bool = True
     # After the warm-up, the libraries' pages that only start-up used (LLVM's, most of
     # open3d's) dropped from the process (service.api.warm.release_start_up_pages): with the

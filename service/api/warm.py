@@ -27,6 +27,16 @@ started in turn (2026-12-21, this machine's kernel 6.18; MALLOC_ARENA_MAX=2):
 - the 36-view scene capture posted first and second after start, three starts each: first
   request 268 / 216 / 229 ms -> 164 / 157 / 199 (server 178 / 155 / 167 -> 123 / 111 / 134),
   each as fast as the second request after it (156 / 124 / 204).
+
+The pass also makes every later request faster, not only the first: after it, a request's
+buffers are reused from the heap instead of being mapped and faulted in afresh each time (most
+likely glibc's mmap threshold, which rises each time a large mapped buffer is freed; the faults
+are measured, the cause is not). Two services side by side, the scene captures posted to each in
+turn 20 times (`benchmarks/side_by_side.py`): without the pass and the release, and with both,
+server p50 at 36 views 128.2 -> 96.8 ms and at 90 views 221.5 -> 181.3; minor page faults a
+request 4,490 -> 247 and 4,285 -> 629; server CPU 200 -> 155 ms a 36-view request; RSS after the
+run 525 -> 371 MiB. The pass alone takes the faults away (245 a request with the release off;
+2,350 with the pass off and the release on).
 """
 
 from __future__ import annotations
