@@ -65,7 +65,7 @@ def spooled_contents(file: IO[bytes]) -> Contents:
     if rolled:
         try:
             fd = file.fileno()
-            if os.fstat(fd).st_size - file.tell() >= MAP_FROM_BYTES and file.tell() == 0:
+            if file.tell() == 0 and os.fstat(fd).st_size >= MAP_FROM_BYTES:
                 return mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
         except (OSError, ValueError, io.UnsupportedOperation):
             pass
@@ -145,7 +145,8 @@ def _member(zf: zipfile.ZipFile, data: Contents, name: str) -> bytes | np.ndarra
         # bzip2, lzma or encrypted: zipfile's own reader, which cannot read from a mapping
         if isinstance(data, bytes):
             return zf.read(name)
-        return zipfile.ZipFile(io.BytesIO(bytes(data))).read(name)
+        with zipfile.ZipFile(io.BytesIO(bytes(data))) as copy:
+            return copy.read(name)
     view = memoryview(data)
     header = bytes(view[info.header_offset : info.header_offset + _LOCAL_HEADER.size])
     if len(header) < _LOCAL_HEADER.size:
