@@ -169,6 +169,16 @@ def columns(descriptors: tuple[str, ...], encoder: bool = True) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def part_slices(descriptors: tuple[str, ...]) -> list[slice]:
+    """The ranges, within `columns(descriptors)`, of the encoder's columns and then each
+    descriptor's."""
+    out, at = [slice(0, FEATURE_DIM)], FEATURE_DIM
+    for d in descriptors:
+        out.append(slice(at, at + WIDTH[d]))
+        at += WIDTH[d]
+    return out
+
+
 def family_splits(groups: dict[str, np.ndarray]) -> list[Split]:
     """(train, test) index pairs: each group held out in turn, fitted on everything else."""
     return [(np.flatnonzero(~g), np.flatnonzero(g)) for g in groups.values()]
