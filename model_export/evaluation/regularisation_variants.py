@@ -2,10 +2,10 @@
 
     python -m model_export.evaluation.regularisation_variants [--shards N]
 
-A design family the model never saw moves some of the feature's columns more than others: a
-rig changes the FPFH histograms of the fused surface, a rest shape the encoder's view of the
-drape. An MLP fitted on clean rows may lean on a few columns that happen to separate the
-families it saw. Fitted on copies of its rows with columns corrupted, it must spread its weight.
+A design family the model never saw may move some of the feature's columns more than others
+(another rig's noise in the FPFH histograms of the fused surface, another drape in the
+encoder's). An MLP fitted on clean rows may lean on a few columns that happen to separate the
+families it saw; fitted on copies of its rows with columns corrupted, it must spread its weight.
 Here, on the same features and the same leave-one-group-out split
 (`bundles.wide.family_groups`), the shipped five seeds (the reference) against the same five
 seeds fitted on the standardised rows and `COPIES` corrupted copies of each:
