@@ -40,7 +40,7 @@ from joblib import Parallel, delayed
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from model_export.bundles.novelty import distance_statistics, item_splits
+from model_export.bundles.novelty import B_MAX, distance_statistics, item_splits
 from model_export.bundles.scoring import expected_calibration_error, softmax_nll
 from model_export.bundles.wide import (
     columns,
@@ -71,7 +71,11 @@ CALIBRATIONS: dict[str, tuple[str, ...] | None] = {
     "distance + neighbours + spread": ("distance", "neighbours", "spread"),
 }
 SHIPPED = "distance (shipped)"
-FLOOR = 1e-3  # every measure floored before its logarithm (the shipped distance at 1e-2)
+# Each measure's floor before its logarithm, and its power's bounds: the two distances as the
+# shipped curve has them (`novelty.temperature_of`, `novelty.fit_temperature_curve`: floored at
+# a hundredth of the training median, a power in [0, B_MAX]); the spread's either sign.
+FLOOR = {"distance": 1e-2, "neighbours": 1e-2, "spread": 1e-3}
+POWER_BOUNDS = {"distance": (0.0, B_MAX), "neighbours": (0.0, B_MAX), "spread": (-B_MAX, B_MAX)}
 
 
 def neighbour_distance(z_train: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -117,7 +121,7 @@ def log_temperature(theta: np.ndarray, part: dict[str, np.ndarray], use: tuple[s
                     ) -> np.ndarray:  # fmt: skip
     out = np.full(len(part["truth"]), float(theta[0]))
     for power, signal in zip(theta[1:], use, strict=True):
-        out += power * np.log(np.maximum(part[signal], FLOOR))
+        out += power * np.log(np.maximum(part[signal], FLOOR[signal]))
     return out
 
 
@@ -127,7 +131,7 @@ def fit_powers(pool: dict[str, np.ndarray], use: tuple[str, ...]) -> np.ndarray:
     def nll(theta: np.ndarray) -> float:
         return softmax_nll(pool["logits"], pool["truth"], np.exp(log_temperature(theta, pool, use)))
 
-    bounds = [(-3.0, 3.0)] + [(-4.0, 4.0)] * len(use)
+    bounds = [(-3.0, 3.0)] + [POWER_BOUNDS[signal] for signal in use]
     return minimize(nll, np.zeros(1 + len(use)), method="L-BFGS-B", bounds=bounds).x
 
 
