@@ -7,14 +7,14 @@ families it never saw.
 Fitted on the wide training set (`model_export.datasets.wide_set`) and nothing else. Every
 candidate (which descriptors join the encoder's feature, which linear model, which C) is scored
 by **leave one family out** on that set: each held-out group is a design family and solver
-(sewn/XPBD, sewn/mass-spring, 3-D rest shapes) or a rig (the product's, the second profile),
-fitted on the rest. The candidate with the best mean held-out accuracy is fitted on all of it,
-its probabilities those of the logistic regression itself, or calibrated (sigmoids fitted on
-the same held-out groups, one temperature, or a temperature that rises with the input's
-distance from the training features: `service.pipeline.novelty`), whichever has the lower
-expected calibration error on families held out in a nested loop (so that they are honest on
-families a model did not see, not only on new items). The cross-design benchmark's
-sources, the foreign meshes above all, reach no fit and no choice here.
+(sewn/XPBD, sewn/mass-spring, 3-D rest shapes, inflated sketches) or a rig (the product's, the
+second profile), fitted on the rest. The candidate with the best mean held-out accuracy is
+fitted on all of it, its probabilities those of the logistic regression itself, or calibrated
+(sigmoids fitted on the same held-out groups, one temperature, or a temperature that rises
+with the input's distance from the training features: `service.pipeline.novelty`), whichever
+has the lower expected calibration error on families held out in a nested loop (so that they
+are honest on families a model did not see, not only on new items). The cross-design
+benchmark's sources, the foreign meshes above all, reach no fit and no choice here.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from model_export.bundles.novelty import fit_novelty, item_splits
 from model_export.bundles.scoring import expected_calibration_error, softmax_nll
 from model_export.bundles.svm import linear_svm
 from model_export.bundles.write import write_bundle
-from model_export.datasets.wide_set import family_groups, load_shard, shard_paths
+from model_export.datasets.wide_set import family_groups, family_of, load_shard, shard_paths
 from model_export.garments.hanging import GARMENT_CLASSES
 from model_export.training.quantize import quantized
 from service.bundle import load_bundle, sha256_file
@@ -616,9 +616,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         },
         "classifier": {
             "data": "synthetic: the wide training set (model_export.datasets.wide_set): sewn "
-            "patterns of the wide ranges, 3-D rest shapes, XPBD and mass-spring cloth, the "
-            "product's rig and the second sensor profile; fused by the service pipeline, 2,048 "
-            "points stored per capture",
+            "patterns of the wide ranges, 3-D rest shapes"
+            + (", inflated sketches" if (family_of(tags) == "sketched/xpbd").any() else "")
+            + ", XPBD and mass-spring cloth, the product's rig and the second sensor profile; "
+            "fused by the service pipeline, 2,048 points stored per capture",
             "configurations": int(len(labels)),
             "items": int(len(set(tags["item"].tolist()))),
             "per_class": dict(Counter(labels.tolist())),

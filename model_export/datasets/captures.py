@@ -17,6 +17,7 @@ from model_export.datasets.garment_set import GarmentConfig
 from model_export.garments.hanging import DEFAULT_SIM, hang_garment, make_item
 from model_export.garments.mass_spring import SpringConfig, hang_with_springs
 from model_export.garments.rest_shapes import hang_rest_mesh, rest_shape_garment
+from model_export.garments.sketched import sketched_garment
 from model_export.sensor.profiles import drop_frames, second_rig
 from model_export.sensor.render import frame_and_render, render_capture
 from service.pipeline.capture import Capture
@@ -32,10 +33,14 @@ def hang_config(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float32 gripper-frame vertices and (F, 3) faces of the settled configuration;
     `max_frames` stops the solver early (a partially settled shape); `draw` 2 gives rest shapes
-    the second draw's styles (`garments.rest_shapes.Style`)."""
+    the second draw's styles (`garments.rest_shapes.Style`). `family` "sketched" hangs an
+    inflated sketch (`garments.sketched`) as the rest shapes are hung."""
     sim = DEFAULT_SIM if max_frames is None else replace(DEFAULT_SIM, max_frames=max_frames)
-    if family == "rest_shape":
-        vertices, faces = rest_shape_garment(g.class_name, g.item_seed, draw)
+    if family in ("rest_shape", "sketched"):
+        if family == "sketched":
+            vertices, faces = sketched_garment(g.class_name, g.item_seed)
+        else:
+            vertices, faces = rest_shape_garment(g.class_name, g.item_seed, draw)
         rng = np.random.default_rng([g.item_seed, g.config_seed, 0x3E])
         shaped = hang_rest_mesh(vertices, faces, g.class_name, g.grasp_mode, rng, sim)
         return shaped.vertices_gripper_m, shaped.faces

@@ -25,6 +25,11 @@ whose wrist angles cover at most a drawn 150-330° (`turn_prefix`; at least 6 fr
 robot that stops turning early sends them. The other half turn the whole circle. The partial
 turn is drawn from a stream of its own, so nothing else about a configuration moves.
 
+From configuration 20,300 on (`DRAW4_START`, the fourth draw) every item is of the third design
+family, silhouettes sketched in front view and inflated (`garments.sketched`), hung by XPBD
+from a random point or its lowest; everything else (frames, rig, partial turns) is drawn as in
+the third draw.
+
 Each configuration is fused by the service's pipeline; 2,048 points of the cloud are kept,
 quantised to 16 bits in the cloud's bounding box, in shards of `--shard` configurations
 (resumable: a shard on disk is never made again). Everything else regenerates from the index.
@@ -53,6 +58,7 @@ from service.pipeline.session import turn_coverage_deg
 ITEM_SEED_BASE = 3_000_000
 DRAW2_START = 10_000
 DRAW3_START = 18_300
+DRAW4_START = 20_300
 PARTIAL_TURN_SHARE = 0.5
 PARTIAL_TURN_DEG = (150.0, 330.0)
 MIN_PREFIX_FRAMES = 6
@@ -62,8 +68,8 @@ FIELDS = ("label", "item", "family", "solver", "rig", "camera", "grasp")
 
 def draw_of(i: int) -> int:
     """Which draw configuration i belongs to: 1 below `DRAW2_START`, 2 from it on, 3 from
-    `DRAW3_START` on."""
-    return 1 if i < DRAW2_START else 2 if i < DRAW3_START else 3
+    `DRAW3_START` on, 4 from `DRAW4_START` on."""
+    return 1 if i < DRAW2_START else 2 if i < DRAW3_START else 3 if i < DRAW4_START else 4
 
 
 def config_of(i: int) -> dict[str, Any]:
@@ -73,15 +79,16 @@ def config_of(i: int) -> dict[str, Any]:
     per_item = np.random.default_rng([item_seed, 0x5E7])
     draw = draw_of(i)
     family = "sewn" if per_item.random() < (0.7 if draw == 1 else 0.5) else "rest_shape"
+    family = "sketched" if draw == 4 else family
     rng = np.random.default_rng([i, 0x5E8])
-    solver = "xpbd" if family == "rest_shape" or rng.random() < 0.75 else "mass_spring"
+    solver = "xpbd" if family != "sewn" or rng.random() < 0.75 else "mass_spring"
     sewn_xpbd = family == "sewn" and solver == "xpbd"
     grasps = ("random", "lowest", "unfolding") if sewn_xpbd else ("random", "lowest")
     grasp = grasps[int(rng.integers(len(grasps)))]
     max_frames = int(rng.integers(60, 201)) if rng.random() < 0.3 else None
     rig = "product" if rng.random() < 0.6 else "second"
     turn_deg = None
-    if draw == 3:
+    if draw >= 3:
         turns = np.random.default_rng([i, 0x5EB])
         if turns.random() < PARTIAL_TURN_SHARE:
             turn_deg = float(turns.uniform(*PARTIAL_TURN_DEG))

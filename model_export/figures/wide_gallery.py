@@ -5,8 +5,9 @@
 
 One row per class, the first stored configurations of each family/solver/rig and draw (the
 second draw's rest shapes have dropped arms, wider stances, collars), and in the last column the
-first of the third draw's partial turns (its turn in the title), fused clouds seen from the
-side (x-z, gripper at the top).
+first of the third draw's partial turns (its turn in the title), then the first of the fourth
+draw's sketched garments (`garments.sketched`); fused clouds seen from the side (x-z, gripper at
+the top).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np  # noqa: E402
 from model_export.datasets.wide_set import config_of, draw_of, load_wide_set  # noqa: E402
 from model_export.garments.hanging import GARMENT_CLASSES  # noqa: E402
 
-COLUMNS = 9
+COLUMNS = 10
 
 
 def render_gallery(root: Path, out: Path) -> Path:
@@ -31,9 +32,12 @@ def render_gallery(root: Path, out: Path) -> Path:
     fig, axes = plt.subplots(len(GARMENT_CLASSES), COLUMNS, figsize=(1.9 * COLUMNS, 2.6 * 5))
     for r, cls in enumerate(GARMENT_CLASSES):
         first: dict[tuple[str, str, str, int], int] = {}
-        partial = None
+        partial = sketched = None
         for j in np.flatnonzero(tags["label"] == cls):
             draw = draw_of(int(tags["index"][j]))
+            if draw == 4:
+                sketched = int(j) if sketched is None else sketched
+                continue
             if draw == 3:
                 if partial is None and config_of(int(tags["index"][j]))["turn_deg"] is not None:
                     partial = int(j)
@@ -42,7 +46,7 @@ def render_gallery(root: Path, out: Path) -> Path:
             first.setdefault(kind, int(j))
         # Every family, solver and draw on the product's rig first, then on the second rig.
         ordered = [first[k] for k in sorted(first, key=lambda k: (k[0] != "product", k))]
-        tail = [partial] if partial is not None else []
+        tail = [k for k in (partial, sketched) if k is not None]
         picks = ordered[: COLUMNS - len(tail)] + tail
         for c, ax in enumerate(axes[r]):
             ax.set_xticks([])

@@ -6,6 +6,7 @@ import pytest
 from model_export.datasets.wide_set import (
     DRAW2_START,
     DRAW3_START,
+    DRAW4_START,
     ITEM_SEED_BASE,
     config_of,
     dequantise,
@@ -118,3 +119,20 @@ def test_a_third_draw_rest_shape_with_a_partial_turn_hangs_and_fuses():
              if config_of(i)["family"] == "rest_shape" and config_of(i)["turn_deg"])  # fmt: skip
     row = make_row(i)
     assert row["draw"] == 3 and row["n_fused"] > 0 and row["q"].shape == (2048, 3)
+
+
+def test_the_fourth_draw_is_all_sketched_and_every_earlier_draw_stays_as_it_was():
+    fourth = [config_of(i) for i in range(DRAW4_START, DRAW4_START + 1000)]
+    assert {d["draw"] for d in fourth} == {4} and {d["family"] for d in fourth} == {"sketched"}
+    assert {d["solver"] for d in fourth} == {"xpbd"}
+    assert {d["grasp"] for d in fourth} == {"random", "lowest"}
+    partial = np.mean([d["turn_deg"] is not None for d in fourth])
+    assert abs(partial - 0.5) < 0.05
+    earlier = [config_of(i) for i in range(DRAW4_START - 300, DRAW4_START)]
+    assert {d["draw"] for d in earlier} == {3} and "sketched" not in {d["family"] for d in earlier}
+
+
+def test_a_fourth_draw_sketch_hangs_and_fuses():
+    row = make_row(DRAW4_START + 8)  # a towel: the quickest to hang
+    assert row["family"] == "sketched" and row["label"] == "towel"
+    assert row["n_fused"] > 0 and row["q"].shape == (2048, 3)
