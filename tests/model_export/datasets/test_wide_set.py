@@ -86,8 +86,10 @@ def test_the_third_draw_keeps_a_partial_turn_on_half_and_leaves_every_earlier_dr
 
 
 def test_stored_configurations_are_what_their_index_still_draws():
-    paths = shard_paths(REPO / "data" / "wide_set")
-    for path in (paths[0], paths[DRAW2_START // 100]):  # a shard of each committed draw
+    root = REPO / "data" / "wide_set"
+    paths = shard_paths(root)
+    # A shard of each committed draw: the first, the second and the fourth (the sketches).
+    for path in (paths[0], paths[DRAW2_START // 100], root / f"shard-{DRAW4_START // 100:05d}.npz"):
         _, tags = load_shard(path)
         for j, i in enumerate(tags["index"]):
             c = config_of(int(i))
