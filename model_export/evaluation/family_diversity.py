@@ -9,14 +9,15 @@ next. Here, with the same number of training captures, each design family (with 
 the wide set held out in turn and the default recipe (the seed ensemble on encoder + size +
 FPFH) fitted on:
 
-- `n` captures of one of the two other families alone (each in turn, the two accuracies
-  averaged);
+- `n` captures of one family of a pair of the other families alone (each in turn, the two
+  accuracies averaged);
 - `n` captures of both, half from each;
 
-where `n` is the smaller of the two families' sizes, the rows drawn at random (seeded). The
-gain of the second row over the first (their mean, and the better of the two) is what a second
-family is worth at a fixed size. Both rigs are in every fit. The foreign meshes reach nothing
-here.
+for every pair of the other families (one pair while the wide set had three families, three
+since the sketches joined), where `n` is the smaller of the pair's sizes, the rows drawn at
+random (seeded). The gain of the second row over the first (their mean, and the better of the
+two) is what a second family is worth at a fixed size. Both rigs are in every fit. The
+foreign meshes reach nothing here.
 Writes reports/family_diversity.{json,md}.
 """
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -46,23 +48,25 @@ SEED = 0
 
 
 def fits(family: np.ndarray, seed: int = SEED) -> list[dict[str, Any]]:
-    """Every fit to make: for each family held out (when two others exist), `n` rows of each
-    other family alone and `n` of both (half each), `n` the smaller other family's size."""
+    """Every fit to make: for each family held out and each pair of the other families, `n`
+    rows of either family of the pair alone and `n` of both (half each), `n` the smaller
+    family's size."""
     names = list(np.unique(family))
     rng = np.random.default_rng(seed)
     out = []
     for held in names:
         others = [f for f in names if f != held]
-        if len(others) != 2:
-            continue
         rows = {f: rng.permutation(np.flatnonzero(family == f)) for f in others}
-        n = min(len(r) for r in rows.values())
         test = np.flatnonzero(family == held)
-        for f in others:
-            out.append({"held_out": held, "fitted_on": f, "train": rows[f][:n], "test": test})
-        half = np.concatenate([rows[others[0]][: n // 2], rows[others[1]][: n - n // 2]])
-        out.append({"held_out": held, "fitted_on": " + ".join(others), "train": half,
-                    "test": test})  # fmt: skip
+        for pair in combinations(others, 2):
+            n = min(len(rows[f]) for f in pair)
+            both = " + ".join(pair)
+            for f in pair:
+                out.append({"held_out": held, "pair": both, "fitted_on": f, "train": rows[f][:n],
+                            "test": test})  # fmt: skip
+            half = np.concatenate([rows[pair[0]][: n // 2], rows[pair[1]][: n - n // 2]])
+            out.append({"held_out": held, "pair": both, "fitted_on": both, "train": half,
+                        "test": test})  # fmt: skip
     return out
 
 
@@ -75,13 +79,14 @@ def score(make: Callable[[], BaseEstimator], x: np.ndarray, labels: np.ndarray,
 def diversity_rows(x: np.ndarray, labels: np.ndarray, family: np.ndarray,
                    make: Callable[[], BaseEstimator], workers: int = 1
                    ) -> list[dict[str, Any]]:  # fmt: skip
-    """One row per family held out: the accuracy of each fit, and the gain of both families
-    over one alone (the mean of the two)."""
+    """One row per family held out and pair of other families: the accuracy of each fit, and
+    the gain of both families over one alone (the mean of the two)."""
     todo = fits(family)
     accuracy = Parallel(n_jobs=workers)(delayed(score)(make, x, labels, f) for f in todo)
     rows = []
-    for held in dict.fromkeys(f["held_out"] for f in todo):
-        mine = [(f, a) for f, a in zip(todo, accuracy, strict=True) if f["held_out"] == held]
+    for held, pair in dict.fromkeys((f["held_out"], f["pair"]) for f in todo):
+        mine = [(f, a) for f, a in zip(todo, accuracy, strict=True)
+                if (f["held_out"], f["pair"]) == (held, pair)]  # fmt: skip
         alone = {f["fitted_on"]: round(a, 4) for f, a in mine if " + " not in f["fitted_on"]}
         both = next(round(a, 4) for f, a in mine if " + " in f["fitted_on"])
         mean_alone = float(np.mean(list(alone.values())))

@@ -4,10 +4,10 @@
         --out reports/figures/wide_set_gallery.png
 
 One row per class, the first stored configurations of each family/solver/rig and draw (the
-second draw's rest shapes have dropped arms, wider stances, collars), and in the last column the
-first of the third draw's partial turns (its turn in the title), then the first of the fourth
-draw's sketched garments (`garments.sketched`); fused clouds seen from the side (x-z, gripper at
-the top).
+second draw's rest shapes have dropped arms, wider stances, collars), and in the last two
+columns the first of the third draw's partial turns (its turn in the title) and the first of the
+fourth draw's sketched garments (`garments.sketched`); fused clouds seen from the side (x-z,
+gripper at the top).
 """
 
 from __future__ import annotations

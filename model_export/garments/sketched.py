@@ -21,7 +21,7 @@ How an item is made (ranges stated once, here):
   - pants and shorts: waist half-width 0.13-0.28 m, hips x1.0-1.2; rise 0.12-0.35 m, inseam
     0.4-0.85 m (shorts 0.03-0.3 m: hot pants to the knee); each leg leaning out
     by 0-12 degrees, its hem half-width 0.07-0.2 m (shorts 0.1-0.22 m), with a knee point that
-    tapers or flares it (x0.8-1.25); a rounded crotch;
+    tapers or flares it (x0.8-1.25) where the leg is longer than 20 cm; a rounded crotch;
   - towels: a rectangle, long side 0.3-1.5 m, aspect 1-3, corners rounded by 0-8 cm;
 - the mesh: `sewing.sew_panels` at an edge length of 1.5-3.5 cm (a sketching tool's
   resolution, not ours);
