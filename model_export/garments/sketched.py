@@ -194,7 +194,8 @@ def _towel(rng: np.random.Generator) -> Pattern:
 
 
 def _simple(outline: np.ndarray) -> bool:
-    """Whether no two non-adjacent edges of the closed polygon cross."""
+    """Whether the closed polygon is simple (no two non-adjacent edges cross) and runs
+    counter-clockwise (positive area), as `sewing.sew_panels` needs its outline."""
     a, b = _segments(outline)
     n = len(a)
 
