@@ -48,8 +48,8 @@ _POOL_LOCK = threading.Lock()
 
 def _segment_pool() -> ThreadPoolExecutor:
     """The threads that segment a request's frames side by side, make the encoder's draws side
-    by side and compute the two halves of the FPFH passes and of pose refinement's views and
-    matches. Callers wait on what they submit,
+    by side and compute the two halves of the FPFH passes, of the fusion's integration and
+    extraction, and of pose refinement's views and matches. Callers wait on what they submit,
     so nothing running on these threads may submit to them."""
     with _POOL_LOCK:
         if not _POOL:
@@ -306,7 +306,7 @@ def fuse_segmented(
         T_G_camera = refine_poses(crops, T_world_camera, T_G_camera, refine, refine_report,
                                   _segment_pool().map)  # fmt: skip
         t = timings.stage("refine", t)
-    points = fuse_crops(crops, T_G_camera, preprocessing.fusion)
+    points = fuse_crops(crops, T_G_camera, preprocessing.fusion, _segment_pool().map)
     timings.stage("fuse", t)
     if points.shape[0] < preprocessing.min_fused_points:
         raise EmptyPointCloud(

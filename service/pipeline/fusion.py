@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -44,7 +45,10 @@ def gravity_frame_poses(T_world_camera: np.ndarray, T_world_gripper: np.ndarray)
 
 
 def fuse_crops(
-    crops: Sequence[Crop | None], T_G_camera: np.ndarray, config: FusionConfig
+    crops: Sequence[Crop | None],
+    T_G_camera: np.ndarray,
+    config: FusionConfig,
+    map_parts: Callable[..., Iterable[Any]] = map,
 ) -> np.ndarray:
     """Integrate the crops into a TSDF and extract its zero-crossing surface points.
 
@@ -57,13 +61,15 @@ def fuse_crops(
     crops : N segmented crops (None for frames without a valid pixel in the region).
     T_G_camera : (N, 4, 4) float64, camera poses in the gravity-aligned gripper frame.
     config : FusionConfig.
+    map_parts : how the integration's and the extraction's halves run (`map` in turn, a thread
+        pool's `map` side by side); the same bits either way.
 
     Returns
     -------
     (M, 3) float32, metres, gravity-aligned gripper frame.
     """
-    volume = integrate_crops(crops, T_G_camera, config)
-    points = surface_points(volume, config.weight_threshold, config.voxel_size_m)
+    volume = integrate_crops(crops, T_G_camera, config, map_parts)
+    points = surface_points(volume, config.weight_threshold, config.voxel_size_m, map_parts)
     # A canonical order, on which the seeded sampling and so the answer depend: the one every
     # stored cloud has (open3d's extraction, used before, gave its points in a different order
     # on every run).
@@ -71,7 +77,10 @@ def fuse_crops(
 
 
 def integrate_crops(
-    crops: Sequence[Crop | None], T_G_camera: np.ndarray, config: FusionConfig
+    crops: Sequence[Crop | None],
+    T_G_camera: np.ndarray,
+    config: FusionConfig,
+    map_parts: Callable[..., Iterable[Any]] = map,
 ) -> Tsdf:
     """The TSDF of the crops (`fuse_crops`' first half), each integrated in turn at its pose
     (`pipeline.tsdf`, open3d's voxel-block TSDF); raises EmptyPointCloud when none touches a
@@ -83,6 +92,7 @@ def integrate_crops(
         voxel_size_m=config.voxel_size_m,
         sdf_trunc_m=config.sdf_trunc_m,
         depth_max_m=config.depth_max_m,
+        map_parts=map_parts,
     )
     if volume is None:
         raise EmptyPointCloud("no frame had a valid depth pixel inside the region.")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+from typing import Any
+
 import numpy as np
 
 from service.pipeline.compiled import compiled_ieee
@@ -10,7 +13,12 @@ from service.pipeline.tsdf import BLOCK_RESOLUTION, Tsdf, block_table
 R = BLOCK_RESOLUTION
 
 
-def surface_points(volume: Tsdf, weight_threshold: float, voxel_size_m: float) -> np.ndarray:
+def surface_points(
+    volume: Tsdf,
+    weight_threshold: float,
+    voxel_size_m: float,
+    map_parts: Callable[..., Iterable[Any]] = map,
+) -> np.ndarray:
     """The TSDF's zero crossings: the vertices open3d 0.20's `extract_triangle_mesh` gives for
     the same voxels (CPU), the same float32 bits, in block order, without the triangles.
 
@@ -19,41 +27,60 @@ def surface_points(volume: Tsdf, weight_threshold: float, voxel_size_m: float) -
     whose ends differ in the sign of the TSDF, owned by the edge's lower end (each voxel owns
     its +x, +y and +z edges, however many kept cubes share them), at
     `voxel_size * (index + (0 - t) / (t_next - t))` along the edge (float32). This computes that
-    rule in a compiled pass over the blocks, 7-14x faster than open3d's extraction, which also
+    rule in compiled passes over the blocks, 7-14x faster than open3d's extraction, which also
     builds the triangles and their normals (tested against it, bit for bit).
+
+    map_parts : how the two halves of the blocks run in each pass: `map` in turn, or a thread
+        pool's `map` side by side (the passes release the GIL; each block's cubes and vertices
+        are its own, the halves' vertices joined in block order: the same bits either way).
 
     Returns
     -------
     (M, 3) float32, metres, the TSDF's frame.
     """
-    if volume.blocks.shape[0] == 0:
+    n = volume.blocks.shape[0]
+    if n == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    return _zero_crossings(np.ascontiguousarray(volume.blocks, dtype=np.int32), volume.tsdf,
-                           volume.weight, np.float32(weight_threshold),
-                           np.float32(voxel_size_m))  # fmt: skip
+    keys = np.ascontiguousarray(volume.blocks, dtype=np.int32)
+    table, low = _block_lookup(keys)
+    kept = np.zeros((n, R, R, R), dtype=np.bool_)
+    halves = [(0, n // 2), (n // 2, n)]
+    threshold = np.float32(weight_threshold)
+    list(map_parts(lambda h: _kept_cubes(keys, volume.weight, threshold, table, low, kept, *h),
+                   halves))  # fmt: skip
+    voxel = np.float32(voxel_size_m)
+    found = list(map_parts(lambda h: _zero_crossings(keys, volume.tsdf, table, low, kept, voxel,
+                                                     *h), halves))  # fmt: skip
+    return np.concatenate(found)
 
 
 @compiled_ieee
-def _zero_crossings(
+def _block_lookup(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`tsdf.block_table` of the blocks keys (B, 3) int32, each block's cell holding its row."""
+    table, low = block_table(keys)
+    for j in range(keys.shape[0]):
+        table[keys[j, 0] - low[0], keys[j, 1] - low[1], keys[j, 2] - low[2]] = j
+    return table, low
+
+
+@compiled_ieee
+def _kept_cubes(
     keys: np.ndarray,
-    tsdf: np.ndarray,
     weight: np.ndarray,
     weight_threshold: np.float32,
-    voxel_size: np.float32,
-) -> np.ndarray:
-    """`surface_points`' rule, block by block: keys (B, 3) int32 block coordinates, tsdf and
-    weight (B, R, R, R) float32 [block, z, y, x]. (M, 3) float32 in metres."""
-    n = keys.shape[0]
-    blocks = keys.astype(np.int64)
-    table, low = block_table(keys)
-    for j in range(n):
-        table[blocks[j, 0] - low[0], blocks[j, 1] - low[1], blocks[j, 2] - low[2]] = j
-    # 1. Kept cubes, by their lowest corner: every corner weighted above the threshold, so in
-    #    an allocated block (the block and its +1 neighbours hold the corners).
-    kept = np.zeros((n, R, R, R), dtype=np.bool_)
+    table: np.ndarray,
+    low: np.ndarray,
+    kept: np.ndarray,
+    start: int,
+    stop: int,
+) -> None:
+    """Blocks start..stop of `surface_points`' first pass: the kept cubes, by their lowest
+    corner, every corner weighted above the threshold, so in an allocated block (the block
+    and its +1 neighbours hold the corners). keys (B, 3) int32 block coordinates, weight
+    (B, R, R, R) float32 [block, z, y, x]; kept (B, R, R, R) bool, written."""
     heavy = np.zeros((R + 1, R + 1, R + 1), dtype=np.bool_)
-    for j in range(n):
-        bx, by, bz = blocks[j, 0] - low[0], blocks[j, 1] - low[1], blocks[j, 2] - low[2]
+    for j in range(start, stop):
+        bx, by, bz = keys[j, 0] - low[0], keys[j, 1] - low[1], keys[j, 2] - low[2]
         for oz in range(2):
             for oy in range(2):
                 for ox in range(2):
@@ -74,16 +101,32 @@ def _zero_crossings(
                         and heavy[z + 1, y, x + 1] and heavy[z + 1, y + 1, x]
                         and heavy[z + 1, y + 1, x + 1]
                     )  # fmt: skip
+
+
+@compiled_ieee
+def _zero_crossings(
+    keys: np.ndarray,
+    tsdf: np.ndarray,
+    table: np.ndarray,
+    low: np.ndarray,
+    kept: np.ndarray,
+    voxel_size: np.float32,
+    start: int,
+    stop: int,
+) -> np.ndarray:
+    """Blocks start..stop of `surface_points`' second pass, given every block's kept cubes:
+    their vertices, (M, 3) float32 in metres, in block order. tsdf (B, R, R, R) float32
+    [block, z, y, x]."""
     # 2. The edges each voxel owns: a vertex where the sign changes along an edge of a kept
     #    cube. The cubes that hold a voxel's edges start at it or one voxel below (the block and
     #    its -1 neighbours); the edges' far ends lie in the block or its +1 neighbours.
-    out = np.empty((max(1024, 64 * n), 3), dtype=np.float32)
+    out = np.empty((max(1024, 64 * (stop - start)), 3), dtype=np.float32)
     m = 0
     near = np.zeros((R + 1, R + 1, R + 1), dtype=np.bool_)  # cubes from voxel -1 to R - 1
     values = np.zeros((R + 1, R + 1, R + 1), dtype=np.float32)  # voxels 0 to R
     zero = np.float32(0.0)
-    for j in range(n):
-        bx, by, bz = blocks[j, 0] - low[0], blocks[j, 1] - low[1], blocks[j, 2] - low[2]
+    for j in range(start, stop):
+        bx, by, bz = keys[j, 0] - low[0], keys[j, 1] - low[1], keys[j, 2] - low[2]
         for oz in range(2):
             for oy in range(2):
                 for ox in range(2):
@@ -107,7 +150,7 @@ def _zero_crossings(
             grown = np.empty((2 * out.shape[0] + 3 * R * R * R, 3), dtype=np.float32)
             grown[:m] = out[:m]
             out = grown
-        gx, gy, gz = blocks[j, 0] * R, blocks[j, 1] * R, blocks[j, 2] * R
+        gx, gy, gz = np.int64(keys[j, 0]) * R, np.int64(keys[j, 1]) * R, np.int64(keys[j, 2]) * R
         for z in range(R):
             for y in range(R):
                 for x in range(R):

@@ -19,8 +19,9 @@ the voxels differ.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,7 @@ R = BLOCK_RESOLUTION
 RR = R * R
 TOUCH_STRIDE = 4  # pixels: open3d touches blocks from every 4th pixel of every 4th row
 TOUCH_SAMPLES = 4  # depths along each such pixel's ray
+PARTS = 2  # shares of the touch (frames) and of the integration (blocks), for two cores
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,7 @@ def integrate_depth(
     voxel_size_m: float,
     sdf_trunc_m: float,
     depth_max_m: float,
+    map_parts: Callable[..., Iterable[Any]] = map,
 ) -> Tsdf | None:
     """Integrate the crops' depth in turn at their poses.
 
@@ -63,6 +66,10 @@ def integrate_depth(
     T_G_camera : (N, 4, 4) float64, camera poses in the fusion frame.
     voxel_size_m, sdf_trunc_m, depth_max_m : open3d's voxel size, truncation (voxel_size
         * trunc_voxel_multiplier) and depth_max.
+    map_parts : how the `PARTS` shares of the work run: `map` in turn, or a thread pool's `map`
+        side by side (the kernels release the GIL). The frames' touches are independent, and a
+        voxel is only ever updated by the frames in turn, whichever share holds its block: the
+        same bits either way (tested).
 
     Returns
     -------
@@ -76,14 +83,22 @@ def integrate_depth(
     # open3d is handed numpy's inverse as the extrinsic: integrate casts it to float32, the
     # touch inverts it once more (float64).
     extrinsics = np.linalg.inv(np.asarray(T_G_camera, dtype=np.float64))
-    touched = []
-    for crop, E in zip(crops, extrinsics, strict=True):
+
+    def touch(frame: int) -> tuple[Crop, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        crop, E = crops[frame], extrinsics[frame]
         K = np.ascontiguousarray(crop.intrinsics.matrix(), dtype=np.float64)
         h, w = crop.intrinsics.height, crop.intrinsics.width
         values = np.ascontiguousarray(crop.values_m, dtype=np.float32)  # the image's dtype
-        blocks = _touched_blocks(crop.rows, crop.cols, values, h, w, K, E, limits)
-        if blocks.shape[0]:
-            touched.append((crop, values, K, E, blocks))
+        return crop, values, K, E, _touched_blocks(crop.rows, crop.cols, values, h, w, K, E,
+                                                   limits)  # fmt: skip
+
+    frames = list(range(len(crops)))
+    shares = [frames[k::PARTS] for k in range(PARTS)]
+    done = list(map_parts(lambda share: [touch(i) for i in share], shares))
+    every_frame: list[Any] = [None] * len(crops)
+    for k, share_done in enumerate(done):
+        every_frame[k::PARTS] = share_done
+    touched = [frame for frame in every_frame if frame[4].shape[0]]
     if not touched:
         return None
     every = np.concatenate([b for *_, b in touched])
@@ -95,15 +110,20 @@ def integrate_depth(
         ids.append(frame_ids)
     tsdf = np.zeros((n_blocks, R, R, R), dtype=np.float32)
     weight = np.zeros((n_blocks, R, R, R), dtype=np.float32)
-    # One image buffer for every frame's crop image (`Crop.depth_m`'s pixels), cleared after
-    # each: a fresh zeroed image a frame and numpy's scatter into it took 2.6 of the 21 ms of
-    # a 36-view scene's integration.
-    image = np.zeros(max(c.intrinsics.height * c.intrinsics.width for c, *_ in touched),
-                     dtype=np.float32)  # fmt: skip
-    for (crop, values, K, E, _), frame_ids in zip(touched, ids, strict=True):
-        h, w = crop.intrinsics.height, crop.intrinsics.width
-        _integrate_frame(frame_ids, keys, tsdf, weight, crop.rows, crop.cols, values, h, w,
-                         image, K, E, limits)  # fmt: skip
+    pixels = max(c.intrinsics.height * c.intrinsics.width for c, *_ in touched)
+
+    def integrate(part: int) -> None:
+        # The share's blocks (every PARTS-th), every frame in turn. One image buffer a share
+        # for every frame's crop image (`Crop.depth_m`'s pixels), cleared after each: a fresh
+        # zeroed image a frame and numpy's scatter into it took 2.6 of the 21 ms of a 36-view
+        # scene's integration.
+        image = np.zeros(pixels, dtype=np.float32)
+        for (crop, values, K, E, _), frame_ids in zip(touched, ids, strict=True):
+            h, w = crop.intrinsics.height, crop.intrinsics.width
+            _integrate_frame(frame_ids, keys, tsdf, weight, crop.rows, crop.cols, values, h, w,
+                             image, K, E, limits, part, PARTS)  # fmt: skip
+
+    list(map_parts(integrate, range(PARTS)))
     return Tsdf(blocks=keys[:n_blocks].copy(), tsdf=tsdf, weight=weight)
 
 
@@ -236,10 +256,13 @@ def _integrate_frame(
     K: np.ndarray,
     E: np.ndarray,
     limits: np.ndarray,
+    part: int,
+    parts: int,
 ) -> None:
-    """Every voxel of the frame's blocks `ids`, updated in place, from the (H, W) crop image of
-    the kept pixels (rows, cols, depths values; 0 elsewhere), written into the zeroed buffer
-    `image` and cleared again after.
+    """Every voxel of the frame's blocks `ids` in share `part` of `parts` (the blocks whose row
+    is part modulo parts), updated in place, from the (H, W) crop image of the kept pixels
+    (rows, cols, depths values; 0 elsewhere), written into the zeroed buffer `image` and
+    cleared again after.
 
     Per z layer of a block, three loops over its 64 voxels, so that the compiler vectorises the
     arithmetic (loops of 8 it does not): project and test the image bounds; read the depth; test
@@ -262,6 +285,8 @@ def _integrate_frame(
     scratch = np.empty((6, RR), dtype=np.float32)
     at = np.empty(RR, dtype=np.int32)
     for k in range(ids.shape[0]):
+        if ids[k] % parts != part:
+            continue
         _integrate_block(ids[k], keys, tsdf_flat, weight_flat, pixels, width, e, fx, fy, cx,
                          cy, voxel, trunc, depth_max, last_row, last_col, axis, scratch,
                          at)  # fmt: skip

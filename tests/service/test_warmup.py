@@ -13,14 +13,16 @@ from tests.conftest import REPO
 _KINDS = """
 import json
 from service.bundle import load_bundle
-from service.pipeline import fpfh, segment, surface
+from service.pipeline import fpfh, neighbours, segment, surface
 from service.settings import DEFAULT_BUNDLE
 from service.warmup import warm_up
 warm_up(load_bundle(DEFAULT_BUNDLE, threads=1))
 kinds = {(str(s[0].dtype), s[0].mutable) for s in segment._region_pixels.signatures}
 fpfh_kernels = [fpfh._grid, fpfh._neighbours, fpfh._spfh, fpfh._fpfh]
-print(json.dumps({"segment": sorted(kinds), "surface": len(surface._zero_crossings.signatures),
-                  "fpfh": [len(k.signatures) for k in fpfh_kernels]}))
+surface_kernels = [surface._block_lookup, surface._kept_cubes, surface._zero_crossings]
+print(json.dumps({"segment": sorted(kinds), "surface": [len(k.signatures) for k in surface_kernels],
+                  "fpfh": [len(k.signatures) for k in fpfh_kernels],
+                  "knn": len(neighbours._grid_knn.signatures)}))
 """
 
 
@@ -33,7 +35,9 @@ def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_surface
     compiled = json.loads(out.stdout.strip().splitlines()[-1])
     kinds = {tuple(k) for k in compiled["segment"]}
     assert kinds >= {("uint16", True), ("uint16", False), ("float32", True), ("float32", False)}
-    # The surface extraction meets one kind of grid: compiled (or loaded) at start-up too.
-    assert compiled["surface"] == 1
+    # The surface extraction's passes meet one kind of grid: compiled (or loaded) at start-up too.
+    assert compiled["surface"] == [1, 1, 1]
     # So are the default bundle's FPFH descriptor's passes.
     assert compiled["fpfh"] == [1, 1, 1, 1]
+    # And the encoder's neighbour search.
+    assert compiled["knn"] == 1

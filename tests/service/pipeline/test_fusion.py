@@ -177,16 +177,47 @@ def test_the_compiled_surface_extraction_gives_open3ds_mesh_vertices_bit_for_bit
             assert reference.shape[0] > 1000
 
 
+@pytest.mark.parametrize("side_by_side", [False, True])
 @pytest.mark.parametrize("source", ["sample", "scene"])
-def test_fusion_gives_the_cloud_open3ds_fusion_gave(source):
+def test_fusion_gives_the_cloud_open3ds_fusion_gave(source, side_by_side):
     """The whole of `fuse_crops` against open3d's integration and extraction of the same crops,
-    the points in the same canonical order: every bundle was fitted on such clouds."""
+    the points in the same canonical order: every bundle was fitted on such clouds. Its halves
+    run in turn (training's fusion) or side by side on the service's threads, the same bits."""
+    from service.pipeline.flow import _segment_pool
     from service.pipeline.fusion import fuse_crops
 
     crops, poses = _segmented(source)
     config = Preprocessing().fusion
     reference = _open3d_surface(_open3d_grid(crops, poses, config), config.weight_threshold)
-    np.testing.assert_array_equal(fuse_crops(crops, poses, config), reference)
+    parts = _segment_pool().map if side_by_side else map
+    np.testing.assert_array_equal(fuse_crops(crops, poses, config, parts), reference)
+
+
+def test_the_shares_of_the_integration_and_extraction_are_each_others_bits():
+    """Every block's voxels are updated by the frames in turn whichever share holds it, and the
+    halves' surface points join in block order: the TSDF and the points are the same bits with
+    the shares in turn, side by side, or run in the opposite order."""
+    from service.pipeline.flow import _segment_pool
+    from service.pipeline.fusion import integrate_crops
+    from service.pipeline.surface import surface_points
+
+    crops, poses = _segmented("scene")
+    config = Preprocessing().fusion
+
+    def backwards(f, items):
+        return reversed([f(i) for i in reversed(list(items))])
+
+    volumes = [integrate_crops(crops, poses, config, m) for m in (map, _segment_pool().map,
+                                                                   backwards)]  # fmt: skip
+    for volume in volumes[1:]:
+        np.testing.assert_array_equal(volume.blocks, volumes[0].blocks)
+        np.testing.assert_array_equal(volume.tsdf, volumes[0].tsdf)
+        np.testing.assert_array_equal(volume.weight, volumes[0].weight)
+    points = [surface_points(volumes[0], config.weight_threshold, config.voxel_size_m, m)
+              for m in (map, _segment_pool().map, backwards)]  # fmt: skip
+    assert points[0].shape[0] > 1000
+    for other in points[1:]:
+        np.testing.assert_array_equal(other, points[0])
 
 
 def test_a_grid_whose_surface_has_no_vertex_gives_an_empty_cloud_not_an_error():
