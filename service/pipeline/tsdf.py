@@ -2,7 +2,9 @@
 
 The same voxels as open3d 0.20's CPU `VoxelBlockGrid` with `compute_unique_block_coordinates`
 then `integrate` per frame (tested bit for bit, voxel by voxel). With `surface.surface_points`
-the fusion of a 36-view scene takes 17.7 ms against open3d's 64.6 (in process, interleaved):
+the fusion of a 36-view scene took 17.7 ms against open3d's 64.6 (in process, interleaved); the
+touch, the integration and the extraction in two shares on the service's two threads, the whole
+fusion 27.4 -> 18.7 ms (a slower moment of the machine, 40 interleaved runs):
 
 - touch: every 4th pixel of every 4th row with 0 < depth < depth_max casts a ray from the
   camera centre through its unit-depth point (the camera pose as open3d inverts the extrinsic
