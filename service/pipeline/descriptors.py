@@ -12,11 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from service.open3d_lean import o3d
 from service.pipeline.fpfh import fpfh_histograms
+from service.pipeline.normals import estimate_normals
 
 DESCRIPTOR_POINTS = 2048
 SIZE_BANDS = 8
@@ -80,25 +82,24 @@ def size_descriptor(points_m: np.ndarray) -> np.ndarray:
 
 
 def oriented_points(
-    points_m: np.ndarray, settings: FpfhSettings = FpfhSettings()
+    points_m: np.ndarray,
+    settings: FpfhSettings = FpfhSettings(),
+    map_parts: Callable[..., Iterable[Any]] = map,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The points FPFH is computed on and their normals: the cloud downsampled on a voxel grid,
-    normals estimated by open3d and turned away from the wrist axis.
+    """The points FPFH is computed on and their normals: the cloud downsampled on a voxel grid
+    by open3d, normals estimated as open3d's `estimate_normals` does (`normals.estimate_normals`,
+    compiled, bit for bit; its halves by `map_parts`) and turned away from the wrist axis.
 
     Returns
     -------
     (P, 3) float64 points, metres, and (P, 3) float64 unit normals.
     """
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m.astype(np.float64)))
-    cloud = cloud.voxel_down_sample(settings.voxel_size_m)
-    cloud.estimate_normals(
-        o3d.geometry.KDTreeSearchParamHybrid(
-            radius=settings.normal_radius_m, max_nn=settings.max_neighbours
-        )
-    )
+    points = np.asarray(cloud.voxel_down_sample(settings.voxel_size_m).points).copy()
+    normals = estimate_normals(points, settings.normal_radius_m, settings.max_neighbours,
+                               map_parts)  # fmt: skip
     # Normals of a hanging garment have no inside; orient them away from the wrist axis so
     # that the histograms do not depend on the arbitrary sign open3d picks.
-    points, normals = np.asarray(cloud.points), np.asarray(cloud.normals)
     outward = points * np.array([1.0, 1.0, 0.0])
     flip = np.einsum("ij,ij->i", normals, outward) < 0
     normals[flip] *= -1.0
@@ -123,7 +124,7 @@ def fpfh_descriptor(
     -------
     (66,) float32.
     """
-    points, normals = oriented_points(points_m, settings)
+    points, normals = oriented_points(points_m, settings, map_parts)
     # open3d's compute_fpfh_feature with a hybrid search, bit for bit, compiled (fpfh.py)
     histograms = fpfh_histograms(  # (points, 33), each 11-bin third sums to 200
         points, normals, settings.feature_radius_m, 2 * settings.max_neighbours, map_parts

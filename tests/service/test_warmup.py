@@ -13,7 +13,7 @@ from tests.conftest import REPO
 _KINDS = """
 import json
 from service.bundle import load_bundle
-from service.pipeline import fpfh, neighbours, segment, surface
+from service.pipeline import fpfh, neighbours, normals, segment, surface
 from service.settings import DEFAULT_BUNDLE
 from service.warmup import warm_up
 warm_up(load_bundle(DEFAULT_BUNDLE, threads=1))
@@ -22,7 +22,8 @@ fpfh_kernels = [fpfh._grid, fpfh._neighbours, fpfh._spfh, fpfh._fpfh]
 surface_kernels = [surface._block_lookup, surface._kept_cubes, surface._zero_crossings]
 print(json.dumps({"segment": sorted(kinds), "surface": [len(k.signatures) for k in surface_kernels],
                   "fpfh": [len(k.signatures) for k in fpfh_kernels],
-                  "knn": len(neighbours._grid_knn.signatures)}))
+                  "knn": len(neighbours._grid_knn.signatures),
+                  "normals": len(normals._normals.signatures)}))
 """
 
 
@@ -39,5 +40,6 @@ def test_the_warm_up_compiles_segmentation_for_every_kind_of_depth_array_surface
     assert compiled["surface"] == [1, 1, 1]
     # So are the default bundle's FPFH descriptor's passes.
     assert compiled["fpfh"] == [1, 1, 1, 1]
-    # And the encoder's neighbour search.
+    # And the encoder's neighbour search, and the descriptors' normals.
     assert compiled["knn"] == 1
+    assert compiled["normals"] == 1
