@@ -64,15 +64,12 @@ def fpfh_histograms(
     n = len(points)
     if n == 0:
         return np.zeros((0, 3 * BINS))
-    finite = bool(np.isfinite(points).all() and np.isfinite(normals).all())
-    cells = (points.max(axis=0) - points.min(axis=0)) / radius + 2 if finite else None
-    if cells is None or float(np.prod(cells)) > MAX_CELLS:
+    found = (
+        hybrid_neighbours(points, radius, max_nn, map_parts) if np.isfinite(normals).all() else None
+    )
+    if found is None:
         return open3d_histograms(points, normals, radius, max_nn)
-    ijk, dims, order, sorted_keys = _grid(points, float(radius))
-    indices = np.zeros((n, max_nn), dtype=np.int64)
-    distance2 = np.zeros((n, max_nn))
-    counts = np.zeros(n, dtype=np.int64)
-    tied = np.zeros(n, dtype=np.bool_)
+    indices, distance2, counts = found
     spfh = np.zeros((n, 3 * BINS))
     out = np.zeros((n, 3 * BINS))
     halves = [(0, n // 2), (n // 2, n)]
@@ -80,13 +77,41 @@ def fpfh_histograms(
     def run(kernel: Callable[..., None], *args: object) -> None:
         list(map_parts(lambda part: kernel(*args, *part), halves))
 
-    run(_neighbours, points, float(radius), ijk, dims, order, sorted_keys,
-        indices, distance2, counts, tied)  # fmt: skip
-    if tied.any():
-        _tree_order(points, radius, max_nn, np.flatnonzero(tied), indices, distance2, counts)
     run(_spfh, points, normals, indices, counts, spfh)
     run(_fpfh, spfh, indices, distance2, counts, out)
     return out
+
+
+def hybrid_neighbours(
+    points: np.ndarray,
+    radius: float,
+    max_nn: int,
+    map_parts: Callable[..., Iterable[None]] = map,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every point's neighbours as open3d's hybrid search gives them (the rule in the module's
+    docstring): (N, max_nn) indices and squared distances, nearest first, and (N,) how many are
+    valid, the halves of the search by `map_parts`. None where a coordinate is not finite or the
+    cloud is too wide for the grid's cell keys: the caller hands it to open3d whole.
+
+    points : (N, 3) float64, C order, N > 0.
+    """
+    n = len(points)
+    finite = bool(np.isfinite(points).all())
+    cells = (points.max(axis=0) - points.min(axis=0)) / radius + 2 if finite else None
+    if cells is None or float(np.prod(cells)) > MAX_CELLS:
+        return None
+    ijk, dims, order, sorted_keys = _grid(points, float(radius))
+    indices = np.zeros((n, max_nn), dtype=np.int64)
+    distance2 = np.zeros((n, max_nn))
+    counts = np.zeros(n, dtype=np.int64)
+    tied = np.zeros(n, dtype=np.bool_)
+    r = float(radius)
+    list(map_parts(lambda h: _neighbours(points, r, ijk, dims, order, sorted_keys, indices,
+                                         distance2, counts, tied, *h),
+                   [(0, n // 2), (n // 2, n)]))  # fmt: skip
+    if tied.any():
+        _tree_order(points, radius, max_nn, np.flatnonzero(tied), indices, distance2, counts)
+    return indices, distance2, counts
 
 
 def open3d_histograms(

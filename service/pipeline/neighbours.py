@@ -87,7 +87,7 @@ def _grid_knn(
     NEAR_TIE of each other (their order is then the tree's to give). The points of a cell
     and its 26 neighbours are gathered once for every point of the cell; a point whose
     (k + 1)-th nearest among them could be beaten by one farther out searches shells of
-    cells around its own until none can (`_shell_search`)."""
+    cells farther out (`_shell`) until none can."""
     n = xyz.shape[0]
     k = idx.shape[1]
     keep = min(k + 1, n)
@@ -144,8 +144,8 @@ def _grid_knn(
                 d2 = dx * dx + dy * dy + dz * dz
                 found = _offer(near[j], d2, best, best_d2, found)
             if found < keep or best_d2[keep - 1] >= _margin2(xyz[q], ijk[q], 1, low, cell, dims):
-                found = 0
-                r = 0
+                # The cube searched so far is shells 0 and 1: go on from shell 2.
+                r = 2
                 while True:
                     found = _shell(xyz, q, ijk[q], r, dims, start, members, best, best_d2, found)
                     if r >= max(dims[0], max(dims[1], dims[2])):

@@ -29,7 +29,7 @@ import numpy as np
 
 from service.open3d_lean import o3d
 from service.pipeline.compiled import compiled_ieee
-from service.pipeline.fpfh import MAX_CELLS, _grid, _neighbours, _tree_order
+from service.pipeline.fpfh import hybrid_neighbours
 
 TWO_THIRDS_PI = 2.09439510239319549  # open3d's constant
 
@@ -47,22 +47,12 @@ def estimate_normals(
     n = len(points)
     if n == 0:
         return np.zeros((0, 3))
-    finite = bool(np.isfinite(points).all())
-    cells = (points.max(axis=0) - points.min(axis=0)) / radius + 2 if finite else None
-    if cells is None or float(np.prod(cells)) > MAX_CELLS:
+    found = hybrid_neighbours(points, radius, max_nn, map_parts)
+    if found is None:
         return open3d_normals(points, radius, max_nn)
-    ijk, dims, order, sorted_keys = _grid(points, float(radius))
-    indices = np.zeros((n, max_nn), dtype=np.int64)
-    distance2 = np.zeros((n, max_nn))
-    counts = np.zeros(n, dtype=np.int64)
-    tied = np.zeros(n, dtype=np.bool_)
+    indices, _, counts = found
     normals = np.zeros((n, 3))
     halves = [(0, n // 2), (n // 2, n)]
-    r = float(radius)
-    list(map_parts(lambda h: _neighbours(points, r, ijk, dims, order, sorted_keys, indices,
-                                         distance2, counts, tied, *h), halves))  # fmt: skip
-    if tied.any():
-        _tree_order(points, radius, max_nn, np.flatnonzero(tied), indices, distance2, counts)
     list(map_parts(lambda h: _normals(points, indices, counts, normals, *h), halves))
     return normals
 
